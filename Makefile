@@ -1,0 +1,47 @@
+# The two entry points of the README, plus the checks they build on.
+#   make run   - the main job: the default drive, its summary, CSV and plots in out/
+#   make test  - the whole test suite, both feature sets, and the benches compiled
+# Both install the Debian packages they need first (make deps).
+
+CARGO ?= cargo
+OUT   ?= out
+SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+# Debian's packages for the CVODE backend: SUNDIALS' headers and libraries, libclang for bindgen.
+DEB_PACKAGES := libsundials-dev libclang-dev
+
+.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck fuzz analysis
+
+deps:
+	@if [ ! -f /usr/include/sundials/sundials_config.h ] || [ ! -f /usr/include/cvode/cvode.h ] \
+	    || ! ls /usr/lib/llvm-*/lib/libclang.so* /usr/lib/x86_64-linux-gnu/libclang*.so* >/dev/null 2>&1 \
+	    || ! command -v cc >/dev/null; then \
+	  echo "Installing $(DEB_PACKAGES) (SUNDIALS headers or libclang missing)"; \
+	  $(SUDO) apt-get update -qq && \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(DEB_PACKAGES) gcc libc6-dev; \
+	fi
+
+run: deps
+	@mkdir -p $(OUT)
+	$(CARGO) run --release --quiet -- simulate --csv $(OUT)/seed.csv --plot $(OUT)/seed.svg
+	@echo "Wrote $(OUT)/seed.csv and $(OUT)/seed.svg"
+
+test: deps test-default test-no-sundials bench-build
+
+test-default:
+	$(CARGO) test --release
+
+# The fallback build: no SUNDIALS, RK45 only.
+test-no-sundials:
+	$(CARGO) test --release --no-default-features
+
+bench-build:
+	$(CARGO) bench --no-run
+
+bench: deps
+	$(CARGO) bench
+
+memcheck: deps
+	scripts/memcheck.sh
+
+analysis: deps
+	scripts/analysis.sh

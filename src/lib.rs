@@ -1,0 +1,3 @@
+pub mod ode;
+#[cfg(feature = "sundials")]
+pub mod cvode;
