@@ -48,6 +48,7 @@ use crate::ode::{
     AbsTol, CallbackError, CallbackResult, CvodeFailure, Integrator, OdeSystem, SolverError, Stats,
     StepControl, StepOutcome, Tolerances,
 };
+pub use crate::ode::Direction as RootDirection;
 use raw::{Context, CvodeMem, DenseMatrix, LinearSolver, NVector};
 
 /// Linear multistep method.
@@ -68,18 +69,6 @@ pub enum JacobianSource {
     Analytic,
     /// CVODE's internal difference quotients.
     DifferenceQuotient,
-}
-
-/// Which crossings of a root function count.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize)]
-pub enum RootDirection {
-    /// Both directions.
-    #[default]
-    Either,
-    /// Only from negative to positive.
-    Increasing,
-    /// Only from positive to negative.
-    Decreasing,
 }
 
 /// A root found by CVODE's own root finding.
@@ -728,6 +717,7 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
             nonlinear_iters: count(nni),
             nonlinear_conv_failures: count(nncf),
             root_evals: count(nge),
+            attempted_steps: 0,
             restarts: 0,
             initial_step: h0,
             last_step: hlast,

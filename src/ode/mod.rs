@@ -100,6 +100,26 @@ impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
     }
 }
 
+/// Which crossings of a root function count, or which way one went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Direction {
+    /// Both directions (as a filter).
+    #[default]
+    Either,
+    /// From negative to positive.
+    Increasing,
+    /// From positive to negative.
+    Decreasing,
+}
+
+impl Direction {
+    /// Whether a crossing going `way` passes this filter.
+    pub fn accepts(self, way: Direction) -> bool {
+        self == Direction::Either || self == way
+    }
+}
+
 /// Absolute tolerance: one value for every state, or one per state.
 #[derive(Debug, Clone, PartialEq)]
 pub enum AbsTol {
@@ -237,6 +257,8 @@ pub struct Stats {
     pub nonlinear_conv_failures: u64,
     /// Root-function evaluations.
     pub root_evals: u64,
+    /// Step attempts, accepted or not (RK45; Hairer's `NSTEP`).
+    pub attempted_steps: u64,
     /// Restarts (re-initialisations) after discontinuities.
     pub restarts: u64,
     /// First step size of the latest start.
@@ -265,6 +287,7 @@ impl Stats {
         self.nonlinear_iters += later.nonlinear_iters;
         self.nonlinear_conv_failures += later.nonlinear_conv_failures;
         self.root_evals += later.root_evals;
+        self.attempted_steps += later.attempted_steps;
         self.restarts += later.restarts;
         if self.steps == later.steps {
             self.initial_step = later.initial_step;
@@ -288,6 +311,9 @@ impl fmt::Display for Stats {
         writeln!(f, "NLS iters                    = {}", self.nonlinear_iters)?;
         writeln!(f, "NLS fails                    = {}", self.nonlinear_conv_failures)?;
         writeln!(f, "Root fn evals                = {}", self.root_evals)?;
+        if self.attempted_steps > 0 {
+            writeln!(f, "Attempted steps              = {}", self.attempted_steps)?;
+        }
         writeln!(f, "Restarts                     = {}", self.restarts)?;
         writeln!(f, "Initial step size            = {:e}", self.initial_step)?;
         writeln!(f, "Last step size               = {:e}", self.last_step)?;

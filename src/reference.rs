@@ -1,0 +1,216 @@
+//! Reference problems with known answers, shared by unit tests, integration tests and
+//! benches: each comes with its analytic solution, published values or event times.
+
+use nalgebra::DMatrixViewMut;
+
+use crate::ode::{CallbackResult, OdeSystem};
+
+/// `y' = -λ y`: `y(t) = y0 e^{-λ t}`.
+#[derive(Debug, Clone, Copy)]
+pub struct Decay {
+    /// Rate λ.
+    pub lambda: f64,
+}
+
+impl Decay {
+    /// The exact solution from `y0` at `t`.
+    pub fn exact(&self, y0: f64, t: f64) -> f64 {
+        y0 * (-self.lambda * t).exp()
+    }
+}
+
+impl OdeSystem for Decay {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        dy[0] = -self.lambda * y[0];
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&mut self, _t: f64, _y: &[f64], _fy: &[f64], mut j: DMatrixViewMut<'_, f64>) -> CallbackResult {
+        j[(0, 0)] = -self.lambda;
+        Ok(())
+    }
+}
+
+/// `x'' = -ω² x` as `(x, v)`: `x(t) = x0 cos ωt + v0/ω sin ωt`.
+#[derive(Debug, Clone, Copy)]
+pub struct Oscillator {
+    /// Angular frequency ω.
+    pub omega: f64,
+}
+
+impl Oscillator {
+    /// The exact state from `(x0, v0)` at `t`.
+    pub fn exact(&self, y0: [f64; 2], t: f64) -> [f64; 2] {
+        let (w, (s, c)) = (self.omega, (self.omega * t).sin_cos());
+        [y0[0] * c + y0[1] / w * s, -y0[0] * w * s + y0[1] * c]
+    }
+}
+
+impl OdeSystem for Oscillator {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        dy[0] = y[1];
+        dy[1] = -self.omega * self.omega * y[0];
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&mut self, _t: f64, _y: &[f64], _fy: &[f64], mut j: DMatrixViewMut<'_, f64>) -> CallbackResult {
+        j[(0, 1)] = 1.0;
+        j[(1, 0)] = -self.omega * self.omega;
+        Ok(())
+    }
+}
+
+/// The restricted three-body problem on Arenstorf's periodic orbit, Hairer–Nørsett–Wanner
+/// *Solving ODEs I*, Sec. II.0, Eq. (0.1), the classic DOPRI5 demonstration.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Arenstorf;
+
+impl Arenstorf {
+    /// μ, the Moon's mass ratio.
+    pub const MU: f64 = 0.012277471;
+    /// Initial state `(y1, y2, y1', y2')`.
+    pub const Y0: [f64; 4] = [0.994, 0.0, 0.0, -2.00158510637908252240537862224];
+    /// The orbit's period.
+    pub const PERIOD: f64 = 17.0652165601579625588917206249;
+}
+
+impl OdeSystem for Arenstorf {
+    fn dim(&self) -> usize {
+        4
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], f: &mut [f64]) -> CallbackResult {
+        let (mu, mu1) = (Self::MU, 1.0 - Self::MU);
+        let d1 = ((y[0] + mu).powi(2) + y[1] * y[1]).powf(1.5);
+        let d2 = ((y[0] - mu1).powi(2) + y[1] * y[1]).powf(1.5);
+        f[0] = y[2];
+        f[1] = y[3];
+        f[2] = y[0] + 2.0 * y[3] - mu1 * (y[0] + mu) / d1 - mu * (y[0] - mu1) / d2;
+        f[3] = y[1] - 2.0 * y[2] - mu1 * y[1] / d1 - mu * y[1] / d2;
+        Ok(())
+    }
+}
+
+/// A ball dropped from height `h0` under gravity `g`: `(height, velocity)`, with one root
+/// function, the height. Without bounces it hits the ground at `sqrt(2 h0 / g)`.
+#[derive(Debug, Clone, Copy)]
+pub struct FallingBall {
+    /// Gravity.
+    pub g: f64,
+}
+
+impl FallingBall {
+    /// Time of the first impact from rest at height `h0`.
+    pub fn impact_time(&self, h0: f64) -> f64 {
+        (2.0 * h0 / self.g).sqrt()
+    }
+
+    /// Times of the first `n` impacts, bouncing with restitution `e` (velocity reversed and
+    /// scaled by `e` at each impact), from rest at `h0`.
+    pub fn bounce_times(&self, h0: f64, e: f64, n: usize) -> Vec<f64> {
+        let t1 = self.impact_time(h0);
+        let v1 = self.g * t1;
+        let mut times = vec![t1];
+        let mut v = v1;
+        while times.len() < n {
+            v *= e;
+            times.push(times.last().copied().unwrap_or(0.0) + 2.0 * v / self.g);
+        }
+        times
+    }
+}
+
+impl OdeSystem for FallingBall {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        dy[0] = y[1];
+        dy[1] = -self.g;
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&mut self, _t: f64, _y: &[f64], _fy: &[f64], mut j: DMatrixViewMut<'_, f64>) -> CallbackResult {
+        j[(0, 1)] = 1.0;
+        Ok(())
+    }
+    fn num_roots(&self) -> usize {
+        1
+    }
+    fn roots(&mut self, _t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
+        g[0] = y[0];
+        Ok(())
+    }
+}
+
+/// `y' = rate`, `y(0) = 0`, with root functions `y - level_k`: crossings at `level_k / rate`.
+/// With a large step bound, several thresholds fall inside one step.
+#[derive(Debug, Clone)]
+pub struct Ramp {
+    /// Slope.
+    pub rate: f64,
+    /// Thresholds.
+    pub levels: Vec<f64>,
+}
+
+impl OdeSystem for Ramp {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, _t: f64, _y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        dy[0] = self.rate;
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(&mut self, _t: f64, _y: &[f64], _fy: &[f64], _j: DMatrixViewMut<'_, f64>) -> CallbackResult {
+        Ok(())
+    }
+    fn num_roots(&self) -> usize {
+        self.levels.len()
+    }
+    fn roots(&mut self, _t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
+        for (gk, level) in g.iter_mut().zip(&self.levels) {
+            *gk = y[0] - level;
+        }
+        Ok(())
+    }
+}
+
+/// `(x, v)` of an oscillator with root function `x - level`: with `level` just below the
+/// amplitude, `x` crosses it twice within a short interval around each maximum.
+#[derive(Debug, Clone, Copy)]
+pub struct GrazingOscillator {
+    /// Threshold, a little below the amplitude 1 (`x(t) = cos t`).
+    pub level: f64,
+}
+
+impl OdeSystem for GrazingOscillator {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        dy[0] = y[1];
+        dy[1] = -y[0];
+        Ok(())
+    }
+    fn num_roots(&self) -> usize {
+        1
+    }
+    fn roots(&mut self, _t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
+        g[0] = y[0] - self.level;
+        Ok(())
+    }
+}

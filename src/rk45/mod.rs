@@ -1,0 +1,485 @@
+//! Native Dormand–Prince 5(4), after Hairer's `DOPRI5`: FSAL, PI step-size control with Lund
+//! stabilisation, Hairer's initial-step heuristic, the stiffness test, and the 4th-order
+//! continuous extension for dense output. Needs no C library.
+//!
+//! The control logic follows `dopri5.f` (Hairer & Wanner) line by line, so its step and
+//! evaluation counts match the published ones (the Arenstorf test in `tests/rk45.rs`).
+//! Integration runs forward in time.
+
+mod tableau;
+
+use crate::ode::{
+    CallbackError, Integrator, OdeSystem, SolverError, Stats, StepControl, StepOutcome, Tolerances,
+};
+use tableau::{A, C, D, E};
+
+/// Options for [`Rk45::new`]; `Default` is Hairer's.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Rk45Config {
+    /// Relative and absolute tolerances.
+    pub tolerances: Tolerances,
+    /// Step-size limits and the step budget per [`Integrator::advance`].
+    pub step: StepControl,
+    /// Safety factor of the step-size prediction (0.9).
+    pub safety: f64,
+    /// Lower bound of `h_new / h` (0.2).
+    pub fac_min: f64,
+    /// Upper bound of `h_new / h` (10).
+    pub fac_max: f64,
+    /// Lund stabilisation exponent β of the PI controller (0.04).
+    pub beta: f64,
+    /// Run the stiffness test every this many accepted steps (1000); 0 turns it off.
+    pub stiffness_check_interval: u64,
+}
+
+impl Default for Rk45Config {
+    fn default() -> Self {
+        Rk45Config {
+            tolerances: Tolerances::default(),
+            step: StepControl::default(),
+            safety: 0.9,
+            fac_min: 0.2,
+            fac_max: 10.0,
+            beta: 0.04,
+            stiffness_check_interval: 1000,
+        }
+    }
+}
+
+/// The Dormand–Prince integrator over a problem `P`.
+pub struct Rk45<P: OdeSystem> {
+    problem: P,
+    config: Rk45Config,
+    n: usize,
+    t: f64,
+    y: Vec<f64>,
+    /// Stage derivatives; `k[0]` is f(t, y) at the current point (FSAL).
+    k: [Vec<f64>; 7],
+    y_stage: Vec<f64>,
+    y_new: Vec<f64>,
+    /// Dense-output coefficients of the last accepted step (Hairer's `RCONT`).
+    rcont: [Vec<f64>; 5],
+    t_old: f64,
+    h_old: f64,
+    /// Step size to try next; 0 before the first step (then Hairer's heuristic picks it).
+    h: f64,
+    fac_old: f64,
+    reject: bool,
+    tstop: Option<f64>,
+    k1_fresh: bool,
+    stats: Stats,
+    stiff_count: u32,
+    nonstiff_count: u32,
+}
+
+const UROUND: f64 = f64::EPSILON;
+
+impl<P: OdeSystem> Rk45<P> {
+    /// Create an integrator for `problem` from `(t0, y0)`.
+    pub fn new(problem: P, t0: f64, y0: &[f64], config: &Rk45Config) -> Result<Self, SolverError> {
+        let n = problem.dim();
+        if n == 0 {
+            return Err(SolverError::invalid("dimension", 0, "the problem has no states"));
+        }
+        config.tolerances.validate(n)?;
+        config.step.validate()?;
+        for (name, v, lo, hi) in [
+            ("safety", config.safety, 0.0, 1.0),
+            ("fac_min", config.fac_min, 0.0, 1.0),
+            ("beta", config.beta, 0.0, 0.2),
+        ] {
+            if !(v.is_finite() && v > lo && v < hi) && !(name == "beta" && v == 0.0) {
+                return Err(SolverError::invalid(name, v, format!("must lie in ({lo}, {hi})")));
+            }
+        }
+        if !(config.fac_max.is_finite() && config.fac_max > 1.0) {
+            return Err(SolverError::invalid("fac_max", config.fac_max, "must be finite and > 1"));
+        }
+        let zeros = || vec![0.0; n];
+        let mut me = Rk45 {
+            problem,
+            config: config.clone(),
+            n,
+            t: t0,
+            y: zeros(),
+            k: std::array::from_fn(|_| zeros()),
+            y_stage: zeros(),
+            y_new: zeros(),
+            rcont: std::array::from_fn(|_| zeros()),
+            t_old: t0,
+            h_old: 0.0,
+            h: 0.0,
+            fac_old: 1e-4,
+            reject: false,
+            tstop: None,
+            k1_fresh: false,
+            stats: Stats::default(),
+            stiff_count: 0,
+            nonstiff_count: 0,
+        };
+        me.reinit(t0, y0)?;
+        Ok(me)
+    }
+
+    fn atol(&self, i: usize) -> f64 {
+        self.config.tolerances.atol.get(i)
+    }
+
+    fn scale(&self, i: usize, a: f64, b: f64) -> f64 {
+        self.atol(i) + self.config.tolerances.rtol * a.abs().max(b.abs())
+    }
+
+    /// Evaluate the right-hand side into `k[stage]` at `(t, y_or_stage)`.
+    fn eval(&mut self, stage: usize, t: f64, use_stage: bool) -> Result<(), CallbackError> {
+        self.stats.rhs_evals += 1;
+        let y = if use_stage { &self.y_stage } else { &self.y_new };
+        self.problem.rhs(t, y, &mut self.k[stage])?;
+        if let Some(i) = self.k[stage].iter().position(|v| !v.is_finite()) {
+            return Err(CallbackError::Recoverable(format!("non-finite derivative dy[{i}]/dt = {}", self.k[stage][i])));
+        }
+        Ok(())
+    }
+
+    /// Largest first step: the step bound, else the distance to the stop time (Hairer's
+    /// default `HMAX = XEND - X`, used only by `HINIT`).
+    fn h_max(&self) -> f64 {
+        match (self.config.step.max_step, self.tstop) {
+            (Some(h), _) => h,
+            (None, Some(ts)) => (ts - self.t).abs().max(f64::MIN_POSITIVE),
+            (None, None) => f64::INFINITY,
+        }
+    }
+
+    /// f(t, y) into k[0], and the first step size (Hairer's `HINIT` unless one was given).
+    fn start(&mut self) -> Result<(), SolverError> {
+        let t = self.t;
+        self.stats.rhs_evals += 1;
+        let rhs = self.problem.rhs(t, &self.y, &mut self.k[0]);
+        rhs.map_err(|source| SolverError::Callback { what: "right-hand side", t, source })?;
+        if self.k[0].iter().any(|v| !v.is_finite()) {
+            return Err(SolverError::NonFinite { t });
+        }
+        self.k1_fresh = true;
+        if self.h == 0.0 {
+            self.h = match self.config.step.initial_step {
+                Some(h) => h.min(self.h_max()),
+                None => self.initial_step()?,
+            };
+            self.stats.initial_step = self.h;
+        }
+        Ok(())
+    }
+
+    /// Hairer's `HINIT`: an explicit Euler step estimates the second derivative, and the step
+    /// is chosen so that `h^5 · max(‖f‖, ‖y''‖) = 0.01`.
+    fn initial_step(&mut self) -> Result<f64, SolverError> {
+        let n = self.n;
+        let h_max = self.h_max();
+        let (mut dnf, mut dny) = (0.0, 0.0);
+        for i in 0..n {
+            let sk = self.atol(i) + self.config.tolerances.rtol * self.y[i].abs();
+            dnf += (self.k[0][i] / sk).powi(2);
+            dny += (self.y[i] / sk).powi(2);
+        }
+        let mut h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { (dny / dnf).sqrt() * 0.01 };
+        h = h.min(h_max);
+        for i in 0..n {
+            self.y_stage[i] = self.y[i] + h * self.k[0][i];
+        }
+        let t1 = self.t + h;
+        self.stats.rhs_evals += 1;
+        // k[1] is free before the first step: use it for f(t + h, y + h f).
+        let rhs = self.problem.rhs(t1, &self.y_stage, &mut self.k[1]);
+        rhs.map_err(|source| SolverError::Callback { what: "right-hand side", t: t1, source })?;
+        let mut der2: f64 = 0.0;
+        for i in 0..n {
+            let sk = self.atol(i) + self.config.tolerances.rtol * self.y[i].abs();
+            der2 += ((self.k[1][i] - self.k[0][i]) / sk).powi(2);
+        }
+        let der2 = der2.sqrt() / h;
+        let der12 = der2.abs().max(dnf.sqrt());
+        let h1 = if der12 <= 1e-15 { (h.abs() * 1e-3).max(1e-6) } else { (0.01 / der12).powf(1.0 / 5.0) };
+        let h = (100.0 * h.abs()).min(h1).min(h_max);
+        if !(h.is_finite() && h > 0.0) {
+            return Err(SolverError::StepSizeTooSmall { t: self.t, h });
+        }
+        Ok(h)
+    }
+
+    /// One attempt of size `h` from `(t, y)`: fills `y_new`, `k[1..7]` and returns the error
+    /// norm (`None` when a stage evaluation failed recoverably).
+    fn attempt(&mut self, h: f64) -> Result<Option<f64>, SolverError> {
+        let (n, t) = (self.n, self.t);
+        for s in 1..7 {
+            let target_is_stage = s < 6;
+            for i in 0..n {
+                let mut acc = 0.0;
+                for (j, a) in A[s].iter().enumerate().take(s) {
+                    acc += a * self.k[j][i];
+                }
+                let v = self.y[i] + h * acc;
+                if target_is_stage {
+                    self.y_stage[i] = v;
+                } else {
+                    self.y_new[i] = v;
+                }
+            }
+            let ts = if s < 5 { t + C[s] * h } else { t + h };
+            match self.eval(s, ts, target_is_stage) {
+                Ok(()) => {}
+                Err(CallbackError::Recoverable(_)) => return Ok(None),
+                Err(source) => return Err(SolverError::Callback { what: "right-hand side", t: ts, source }),
+            }
+        }
+        // Stage 6 was evaluated at the stage vector; keep it for the stiffness test.
+        let mut err = 0.0;
+        for i in 0..n {
+            let mut e = 0.0;
+            for (s, ec) in E.iter().enumerate() {
+                e += ec * self.k[s][i];
+            }
+            let sk = self.scale(i, self.y[i], self.y_new[i]);
+            err += (h * e / sk).powi(2);
+        }
+        Ok(Some((err / n as f64).sqrt()))
+    }
+
+    fn stiffness_test(&mut self, h: f64) {
+        let interval = self.config.stiffness_check_interval;
+        if interval == 0 || !(self.stats.steps % interval == 0 || self.stiff_count > 0) {
+            return;
+        }
+        let (mut num, mut den) = (0.0, 0.0);
+        for i in 0..self.n {
+            num += (self.k[6][i] - self.k[5][i]).powi(2);
+            den += (self.y_new[i] - self.y_stage[i]).powi(2);
+        }
+        let h_lambda = if den > 0.0 { h.abs() * (num / den).sqrt() } else { 0.0 };
+        if h_lambda > 3.25 {
+            self.nonstiff_count = 0;
+            self.stiff_count += 1;
+            if self.stiff_count == 15 && self.stats.stiffness_detected_at.len() < 64 {
+                self.stats.stiffness_detected_at.push(self.t);
+            }
+        } else {
+            self.nonstiff_count += 1;
+            if self.nonstiff_count == 6 {
+                self.stiff_count = 0;
+            }
+        }
+    }
+
+    fn store_dense_output(&mut self, h: f64) {
+        for i in 0..self.n {
+            let ydiff = self.y_new[i] - self.y[i];
+            let bspl = h * self.k[0][i] - ydiff;
+            self.rcont[0][i] = self.y[i];
+            self.rcont[1][i] = ydiff;
+            self.rcont[2][i] = bspl;
+            self.rcont[3][i] = ydiff - h * self.k[6][i] - bspl;
+            let mut d = 0.0;
+            for (s, dc) in D.iter().enumerate() {
+                d += dc * self.k[s][i];
+            }
+            self.rcont[4][i] = h * d;
+        }
+    }
+}
+
+impl<P: OdeSystem> Integrator for Rk45<P> {
+    type Problem = P;
+
+    fn name(&self) -> &'static str {
+        "rk45"
+    }
+
+    fn problem(&self) -> &P {
+        &self.problem
+    }
+
+    fn problem_mut(&mut self) -> &mut P {
+        &mut self.problem
+    }
+
+    fn t(&self) -> f64 {
+        self.t
+    }
+
+    fn y(&self) -> &[f64] {
+        &self.y
+    }
+
+    fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
+        if y0.len() != self.n {
+            return Err(SolverError::invalid("y0", format!("{} values", y0.len()), format!("needs {}", self.n)));
+        }
+        if !t0.is_finite() {
+            return Err(SolverError::invalid("t0", t0, "must be finite"));
+        }
+        if let Some(i) = y0.iter().position(|v| !v.is_finite()) {
+            return Err(SolverError::invalid(format!("y0[{i}]"), y0[i], "must be finite"));
+        }
+        self.t = t0;
+        self.t_old = t0;
+        self.h_old = 0.0;
+        self.y.copy_from_slice(y0);
+        self.h = 0.0;
+        self.fac_old = 1e-4;
+        self.reject = false;
+        self.tstop = None;
+        self.k1_fresh = false;
+        self.stats = Stats { last_order: 5, current_order: 5, ..Stats::default() };
+        self.stiff_count = 0;
+        self.nonstiff_count = 0;
+        Ok(())
+    }
+
+    fn set_stop_time(&mut self, tstop: f64) -> Result<(), SolverError> {
+        if !tstop.is_finite() || tstop < self.t {
+            return Err(SolverError::invalid("stop time", tstop, format!("must be finite and >= t = {}", self.t)));
+        }
+        self.tstop = Some(tstop);
+        Ok(())
+    }
+
+    fn step(&mut self) -> Result<StepOutcome, SolverError> {
+        if let Some(ts) = self.tstop
+            && self.t >= ts
+        {
+            return Ok(StepOutcome::StopTime);
+        }
+        if !self.k1_fresh {
+            self.start()?;
+        }
+        let expo1 = 0.2 - self.config.beta * 0.75;
+        let (facc1, facc2) = (1.0 / self.config.fac_min, 1.0 / self.config.fac_max);
+        let safe = self.config.safety;
+        loop {
+            let mut h = self.h;
+            if 0.1 * h.abs() <= self.t.abs() * UROUND || self.config.step.min_step.is_some_and(|hmin| h < hmin) {
+                return Err(SolverError::StepSizeTooSmall { t: self.t, h });
+            }
+            let mut last = false;
+            if let Some(ts) = self.tstop
+                && self.t + 1.01 * h - ts > 0.0
+            {
+                h = ts - self.t;
+                last = true;
+            }
+            self.stats.attempted_steps += 1;
+            let Some(err) = self.attempt(h)? else {
+                // A stage left the right-hand side's domain: retry with a quarter of the step.
+                self.h = 0.25 * h;
+                self.reject = true;
+                self.stats.error_test_failures += 1;
+                continue;
+            };
+            let fac11 = err.powf(expo1);
+            // Lund stabilisation, then 1/fac_max <= h/h_new <= 1/fac_min.
+            let fac = (fac11 / self.fac_old.powf(self.config.beta) / safe).clamp(facc2, facc1);
+            let mut h_new = h / fac;
+            if err <= 1.0 {
+                self.fac_old = err.max(1e-4);
+                self.stats.steps += 1;
+                self.stiffness_test(h);
+                self.store_dense_output(h);
+                self.k.swap(0, 6);
+                std::mem::swap(&mut self.y, &mut self.y_new);
+                self.t_old = self.t;
+                self.h_old = h;
+                // Land on the stop time exactly, not on t + (ts - t), which can round off it.
+                self.t = if last { self.tstop.unwrap_or(self.t + h) } else { self.t + h };
+                if let Some(hmax) = self.config.step.max_step {
+                    h_new = h_new.min(hmax);
+                }
+                if self.reject {
+                    h_new = h_new.min(h);
+                }
+                self.reject = false;
+                self.h = h_new;
+                self.stats.last_step = h;
+                self.stats.current_step = h_new;
+                if self.y.iter().any(|v| !v.is_finite()) {
+                    return Err(SolverError::NonFinite { t: self.t });
+                }
+                if last {
+                    self.tstop = None;
+                    return Ok(StepOutcome::StopTime);
+                }
+                return Ok(StepOutcome::Reached);
+            }
+            self.h = h / facc1.min(fac11 / safe);
+            self.reject = true;
+            if self.stats.steps >= 1 {
+                self.stats.error_test_failures += 1;
+            }
+        }
+    }
+
+    fn advance(&mut self, tout: f64, y_out: &mut [f64]) -> Result<(f64, StepOutcome), SolverError> {
+        if tout < self.t {
+            return Err(SolverError::TimeOutOfRange { t: tout, lo: self.t, hi: f64::INFINITY });
+        }
+        let max_steps = self.config.step.max_steps.unwrap_or(u64::MAX);
+        let mut taken = 0;
+        while self.t < tout {
+            if taken == max_steps {
+                return Err(SolverError::TooManySteps { t: self.t, tout, max_steps });
+            }
+            taken += 1;
+            if self.step()? == StepOutcome::StopTime {
+                y_out.copy_from_slice(&self.y);
+                return Ok((self.t, StepOutcome::StopTime));
+            }
+        }
+        self.dense(tout, 0, y_out)?;
+        Ok((tout, StepOutcome::Reached))
+    }
+
+    fn dense(&mut self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
+        if out.len() != self.n {
+            return Err(SolverError::invalid("out", out.len(), "wrong length"));
+        }
+        if t == self.t && k == 0 {
+            out.copy_from_slice(&self.y);
+            return Ok(());
+        }
+        let (lo, hi) = (self.t_old, self.t);
+        if self.h_old == 0.0 || t < lo || t > hi {
+            return Err(SolverError::TimeOutOfRange { t, lo, hi });
+        }
+        let h = self.h_old;
+        let s = (t - self.t_old) / h;
+        let s1 = 1.0 - s;
+        let r = &self.rcont;
+        match k {
+            0 => {
+                for i in 0..self.n {
+                    out[i] = r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])));
+                }
+            }
+            1 => {
+                // d/dt of the nested form above, from the inside out.
+                for i in 0..self.n {
+                    let a = r[3][i] + s1 * r[4][i];
+                    let da = -r[4][i];
+                    let b = r[2][i] + s * a;
+                    let db = a + s * da;
+                    let c = r[1][i] + s1 * b;
+                    let dc = -b + s1 * db;
+                    out[i] = (c + s * dc) / h;
+                }
+            }
+            _ => return Err(SolverError::invalid("k", k, "RK45 dense output gives k = 0 or 1")),
+        }
+        Ok(())
+    }
+
+    fn last_step_start(&self) -> f64 {
+        self.t_old
+    }
+
+    fn stats(&self) -> Stats {
+        self.stats.clone()
+    }
+}
