@@ -36,7 +36,10 @@ fn fail(message: &str) -> ! {
 fn include_dirs() -> Vec<PathBuf> {
     match env::var_os("SUNDIALS_INCLUDE_DIR") {
         Some(dir) => vec![PathBuf::from(dir)],
-        None => vec![PathBuf::from("/usr/include"), PathBuf::from("/usr/local/include")],
+        None => vec![
+            PathBuf::from("/usr/include"),
+            PathBuf::from("/usr/local/include"),
+        ],
     }
 }
 
@@ -70,7 +73,10 @@ _Static_assert(sizeof(sunindextype) == 8 && (sunindextype)-1 < 0,
                 looked.join(", ")
             ));
         };
-        println!("cargo::rerun-if-changed={}", include.join("sundials/sundials_config.h").display());
+        println!(
+            "cargo::rerun-if-changed={}",
+            include.join("sundials/sundials_config.h").display()
+        );
 
         // bindgen loads libclang at run time and panics when it cannot: turn that into the
         // same one-line message.
@@ -89,14 +95,18 @@ _Static_assert(sizeof(sunindextype) == 8 && (sunindextype)-1 < 0,
                  clang's diagnostics above say which check failed; {INSTALL_HINT}",
                 include.display()
             )),
-            Err(_) => fail(&format!("libclang could not be loaded for bindgen; {INSTALL_HINT}")),
+            Err(_) => fail(&format!(
+                "libclang could not be loaded for bindgen; {INSTALL_HINT}"
+            )),
         };
 
         let major = constant(&bindings, "SUNDIALS_VERSION_MAJOR").unwrap_or_else(|| {
             fail("SUNDIALS_VERSION_MAJOR missing from sundials_config.h; is this SUNDIALS 6 or 7?")
         });
         if constant(&bindings, "SUNDIALS_DOUBLE_PRECISION").is_none() {
-            fail("SUNDIALS is not configured for double precision; evsim needs sunrealtype = double");
+            fail(
+                "SUNDIALS is not configured for double precision; evsim needs sunrealtype = double",
+            );
         }
         match major {
             6 => {}

@@ -44,7 +44,13 @@ impl OdeSystem for Roberts {
         true
     }
 
-    fn jacobian(&mut self, _t: f64, y: &[f64], _fy: &[f64], mut j: DMatrixViewMut<'_, f64>) -> CallbackResult {
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        y: &[f64],
+        _fy: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
         let (y2, y3) = (y[1], y[2]);
         j[(0, 0)] = -0.04;
         j[(0, 1)] = 1.0e4 * y3;
@@ -82,9 +88,15 @@ fn c_general(x: f64, prec: usize) -> String {
         return "0".into();
     }
     let exp_form = format!("{x:.*e}", prec - 1);
-    let exponent: i32 = exp_form.split_once('e').map_or(0, |(_, e)| e.parse().unwrap_or(0));
+    let exponent: i32 = exp_form
+        .split_once('e')
+        .map_or(0, |(_, e)| e.parse().unwrap_or(0));
     let strip = |s: String| {
-        if s.contains('.') { s.trim_end_matches('0').trim_end_matches('.').to_string() } else { s }
+        if s.contains('.') {
+            s.trim_end_matches('0').trim_end_matches('.').to_string()
+        } else {
+            s
+        }
     };
     if exponent < -4 || exponent >= prec as i32 {
         let s = c_exp(x, prec - 1);
@@ -97,12 +109,21 @@ fn c_general(x: f64, prec: usize) -> String {
 }
 
 fn print_output(t: f64, y: &[f64]) {
-    println!("At t = {}      y ={:>14}  {:>14}  {:>14}", c_exp(t, 4), c_exp(y[0], 6), c_exp(y[1], 6), c_exp(y[2], 6));
+    println!(
+        "At t = {}      y ={:>14}  {:>14}  {:>14}",
+        c_exp(t, 4),
+        c_exp(y[0], 6),
+        c_exp(y[1], 6),
+        c_exp(y[2], 6)
+    );
 }
 
 fn main() -> Result<(), evsim::ode::SolverError> {
     let config = CvodeConfig {
-        tolerances: Tolerances { rtol: RTOL, atol: AbsTol::Vector(ATOL.to_vec()) },
+        tolerances: Tolerances {
+            rtol: RTOL,
+            atol: AbsTol::Vector(ATOL.to_vec()),
+        },
         native_roots: true,
         root_directions: Some(vec![RootDirection::Either; 2]),
         ..Default::default()
@@ -120,7 +141,11 @@ fn main() -> Result<(), evsim::ode::SolverError> {
                     Outcome::Roots(hits) => {
                         let mut found = [0i32; 2];
                         for hit in hits {
-                            found[hit.index] = if hit.direction == RootDirection::Increasing { 1 } else { -1 };
+                            found[hit.index] = if hit.direction == RootDirection::Increasing {
+                                1
+                            } else {
+                                -1
+                            };
                         }
                         println!("    rootsfound[] = {:3} {:3}", found[0], found[1]);
                     }
@@ -155,7 +180,10 @@ fn main() -> Result<(), evsim::ode::SolverError> {
     int("RHS fn evals", stats.rhs_evals);
     int("NLS iters", stats.nonlinear_iters);
     int("NLS fails", stats.nonlinear_conv_failures);
-    real("NLS iters per step", stats.nonlinear_iters as f64 / stats.steps as f64);
+    real(
+        "NLS iters per step",
+        stats.nonlinear_iters as f64 / stats.steps as f64,
+    );
     int("LS setups", stats.ls_setups);
     int("Jac fn evals", stats.jac_evals);
     int("LS RHS fn evals", stats.ls_rhs_evals);

@@ -1,5 +1,56 @@
-pub mod ode;
+//! # evsim
+//!
+//! An electric vehicle with a continuously-variable transmission (CVT) and regenerative
+//! braking, simulated from its bond-graph model (the MCE 503 case study, Eqs. 13–14) to high
+//! accuracy, with SUNDIALS CVODE or a native Dormand–Prince RK45.
+//!
+//! The layers, each in its own module:
+//!
+//! - [`ode`]: the problem trait ([`ode::OdeSystem`]) and the integrator interface
+//!   ([`ode::Integrator`]) that both backends implement, and an event engine
+//!   ([`ode::events`]) that locates root crossings on any backend's dense output;
+//! - [`cvode`] (feature `sundials`, on by default): a safe wrapper around CVODE — the only
+//!   module with `unsafe` code;
+//! - [`rk45`]: Hairer's DOPRI5, natively; it needs no C library;
+//! - [`model`]: the EV's equations, parameters, stick profile and outputs — an
+//!   [`ode::OdeSystem`] that knows nothing about backends;
+//! - [`sim`]: the hybrid simulation (segments with frozen modes, brake-band events,
+//!   restarts) over either backend;
+//! - [`scenario`]: built-in and TOML scenarios.
+//!
+//! ## A high-accuracy run
+//!
+//! The default drive with CVODE at rtol 1e-10, then the speed and battery charge:
+//!
+//! ```
+//! use evsim::scenario::Scenario;
+//! use evsim::sim::{simulate, SimOptions, SolverKind};
+//!
+//! # if !SolverKind::Cvode.available() { return Ok(()); }
+//! let options = SimOptions { solver: SolverKind::Cvode, rtol: 1e-10, ..SimOptions::default() };
+//! let run = simulate(&Scenario::seed(), &options)?;
+//!
+//! let end = run.last().unwrap().out;
+//! println!("top speed {:.3} m/s at t = {:.1} s", run.top_speed.1, run.top_speed.0);
+//! println!("at {} s: v = {:.4} m/s, battery {:.2} C", end.t, end.speed, end.battery_charge);
+//! assert!((end.speed - 0.1349).abs() < 1e-3);             // creeping against the brakes
+//! assert!((end.net_charge_drawn - 411.05).abs() < 0.01);  // coulombs drawn overall
+//! # Ok::<(), evsim::sim::SimError>(())
+//! ```
+//!
+//! Every sample carries the full state and every output of MODEL.md's table
+//! ([`model::Outputs`]); [`sim::Simulation::events`] is the log of breakpoints, zero
+//! crossings of the stick and entries into the brake's saturation band.
+#![warn(missing_docs)]
+
 #[cfg(feature = "sundials")]
 pub mod cvode;
-pub mod rk45;
+pub mod error;
+pub mod model;
+pub mod ode;
 pub mod reference;
+pub mod rk45;
+pub mod scenario;
+pub mod sim;
+
+pub use error::{Error, Result};

@@ -30,7 +30,13 @@ impl OdeSystem for Decay {
     fn has_jacobian(&self) -> bool {
         true
     }
-    fn jacobian(&mut self, _t: f64, _y: &[f64], _fy: &[f64], mut j: DMatrixViewMut<'_, f64>) -> CallbackResult {
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        _y: &[f64],
+        _fy: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
         j[(0, 0)] = -self.lambda;
         Ok(())
     }
@@ -63,7 +69,13 @@ impl OdeSystem for Oscillator {
     fn has_jacobian(&self) -> bool {
         true
     }
-    fn jacobian(&mut self, _t: f64, _y: &[f64], _fy: &[f64], mut j: DMatrixViewMut<'_, f64>) -> CallbackResult {
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        _y: &[f64],
+        _fy: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
         j[(0, 1)] = 1.0;
         j[(1, 0)] = -self.omega * self.omega;
         Ok(())
@@ -141,7 +153,13 @@ impl OdeSystem for FallingBall {
     fn has_jacobian(&self) -> bool {
         true
     }
-    fn jacobian(&mut self, _t: f64, _y: &[f64], _fy: &[f64], mut j: DMatrixViewMut<'_, f64>) -> CallbackResult {
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        _y: &[f64],
+        _fy: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
         j[(0, 1)] = 1.0;
         Ok(())
     }
@@ -175,7 +193,13 @@ impl OdeSystem for Ramp {
     fn has_jacobian(&self) -> bool {
         true
     }
-    fn jacobian(&mut self, _t: f64, _y: &[f64], _fy: &[f64], _j: DMatrixViewMut<'_, f64>) -> CallbackResult {
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        _y: &[f64],
+        _fy: &[f64],
+        _j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
         Ok(())
     }
     fn num_roots(&self) -> usize {

@@ -2,7 +2,9 @@
 //! solutions, analytic event times and Hairer's published DOPRI5 counts.
 
 use evsim::ode::events::{Event, EventLocator, EventOptions, either_way};
-use evsim::ode::{Direction, Integrator, OdeSystem, SolverError, StepControl, StepOutcome, Tolerances};
+use evsim::ode::{
+    Direction, Integrator, OdeSystem, SolverError, StepControl, StepOutcome, Tolerances,
+};
 use evsim::reference::{Arenstorf, Decay, FallingBall, GrazingOscillator, Oscillator, Ramp};
 use evsim::rk45::{Rk45, Rk45Config};
 
@@ -14,13 +16,21 @@ fn backends<P: OdeSystem + Clone + 'static>(
     tol: Tolerances,
     step: StepControl,
 ) -> Vec<Box<dyn Integrator<Problem = P>>> {
-    let rk = Rk45Config { tolerances: tol.clone(), step: step.clone(), ..Default::default() };
+    let rk = Rk45Config {
+        tolerances: tol.clone(),
+        step: step.clone(),
+        ..Default::default()
+    };
     let mut all: Vec<Box<dyn Integrator<Problem = P>>> =
         vec![Box::new(Rk45::new(problem.clone(), t0, y0, &rk).unwrap())];
     #[cfg(feature = "sundials")]
     {
         use evsim::cvode::{Cvode, CvodeConfig};
-        let cv = CvodeConfig { tolerances: tol, step, ..Default::default() };
+        let cv = CvodeConfig {
+            tolerances: tol,
+            step,
+            ..Default::default()
+        };
         all.push(Box::new(Cvode::new(problem.clone(), t0, y0, &cv).unwrap()));
     }
     all
@@ -56,7 +66,10 @@ fn run_with_events<P: OdeSystem>(
     }
 }
 
-fn locator_start<P: OdeSystem>(i: &mut dyn Integrator<Problem = P>, l: &mut EventLocator) -> Result<(), SolverError> {
+fn locator_start<P: OdeSystem>(
+    i: &mut dyn Integrator<Problem = P>,
+    l: &mut EventLocator,
+) -> Result<(), SolverError> {
     l.start(i)
 }
 fn next_event<P: OdeSystem>(
@@ -73,10 +86,15 @@ fn decay_error_shrinks_in_proportion_to_the_tolerance() {
     for name in ["rk45", "cvode"] {
         let mut errors = Vec::new();
         for tol in [1e-4, 1e-6, 1e-8, 1e-10] {
-            let Some(mut integ) = backends(&p, 0.0, &[1.0], Tolerances::new(tol, tol * 1e-3), StepControl::default())
-                .into_iter()
-                .find(|b| b.name() == name)
-            else {
+            let Some(mut integ) = backends(
+                &p,
+                0.0,
+                &[1.0],
+                Tolerances::new(tol, tol * 1e-3),
+                StepControl::default(),
+            )
+            .into_iter()
+            .find(|b| b.name() == name) else {
                 continue;
             };
             let mut y = [0.0];
@@ -98,7 +116,10 @@ fn oscillator_matches_the_analytic_solution_on_both_backends() {
     let y0 = [1.0, 0.5];
     let exact = p.exact(y0, 10.0);
     for tol in [1e-6, 1e-9] {
-        let budget = StepControl { max_steps: Some(100_000), ..Default::default() };
+        let budget = StepControl {
+            max_steps: Some(100_000),
+            ..Default::default()
+        };
         for mut integ in backends(&p, 0.0, &y0, Tolerances::new(tol, tol), budget) {
             let mut y = [0.0; 2];
             let (t, _) = integ.advance(10.0, &mut y).unwrap();
@@ -114,8 +135,16 @@ fn oscillator_matches_the_analytic_solution_on_both_backends() {
             integ.dense(mid, 0, &mut ym).unwrap();
             integ.dense(mid, 1, &mut dym).unwrap();
             let e = p.exact(y0, mid);
-            assert!((ym[0] - e[0]).abs() < 500.0 * tol, "{} dense {ym:?} vs {e:?}", integ.name());
-            assert!((dym[0] - e[1]).abs() < 1e3 * tol.sqrt(), "{} dense' {dym:?} vs {e:?}", integ.name());
+            assert!(
+                (ym[0] - e[0]).abs() < 500.0 * tol,
+                "{} dense {ym:?} vs {e:?}",
+                integ.name()
+            );
+            assert!(
+                (dym[0] - e[1]).abs() < 1e3 * tol.sqrt(),
+                "{} dense' {dym:?} vs {e:?}",
+                integ.name()
+            );
         }
     }
 }
@@ -123,19 +152,35 @@ fn oscillator_matches_the_analytic_solution_on_both_backends() {
 #[test]
 fn stop_time_is_landed_on_exactly_and_never_passed() {
     let p = Decay { lambda: 1.0 };
-    for mut integ in backends(&p, 0.0, &[1.0], Tolerances::new(1e-8, 1e-10), StepControl::default()) {
+    for mut integ in backends(
+        &p,
+        0.0,
+        &[1.0],
+        Tolerances::new(1e-8, 1e-10),
+        StepControl::default(),
+    ) {
         let tstop = 0.1 + 0.2; // not representable as a step sum
         integ.set_stop_time(tstop).unwrap();
         loop {
             let out = integ.step().unwrap();
-            assert!(integ.t() <= tstop, "{} stepped to {} past {tstop}", integ.name(), integ.t());
+            assert!(
+                integ.t() <= tstop,
+                "{} stepped to {} past {tstop}",
+                integ.name(),
+                integ.t()
+            );
             if out == StepOutcome::StopTime {
                 break;
             }
         }
         assert_eq!(integ.t(), tstop, "{}", integ.name());
         let err = (integ.y()[0] - (-tstop).exp()).abs();
-        assert!(err < 1e-7, "{}: y = {}, error {err}", integ.name(), integ.y()[0]);
+        assert!(
+            err < 1e-7,
+            "{}: y = {}, error {err}",
+            integ.name(),
+            integ.y()[0]
+        );
     }
 }
 
@@ -148,7 +193,10 @@ fn arenstorf_orbit_reproduces_hairers_dopri5() {
     let run = |h0: Option<f64>| {
         let cfg = Rk45Config {
             tolerances: Tolerances::new(1e-7, 1e-7),
-            step: StepControl { initial_step: h0, ..Default::default() },
+            step: StepControl {
+                initial_step: h0,
+                ..Default::default()
+            },
             ..Default::default()
         };
         let mut s = Rk45::new(Arenstorf, 0.0, &Arenstorf::Y0, &cfg).unwrap();
@@ -158,31 +206,66 @@ fn arenstorf_orbit_reproduces_hairers_dopri5() {
         (s.y().to_vec(), s.stats())
     };
     let (y, st) = run(Some(1e-4));
-    let published = [9.940021704030663e-01, 9.040891036151961e-06, 1.459758305600828e-03, -2.001245515834718e+00];
+    let published = [
+        9.940021704030663e-01,
+        9.040891036151961e-06,
+        1.459758305600828e-03,
+        -2.001245515834718e+00,
+    ];
     for (i, (a, b)) in y.iter().zip(published).enumerate() {
         let tol = [1e-12, 1e-11, 1e-9, 1e-10][i];
         assert!((a - b).abs() < tol, "y[{i}] = {a}, published {b}");
     }
-    assert!((st.current_step - 5.258587607119909e-04).abs() < 1e-10, "h = {}", st.current_step);
-    assert_eq!((st.attempted_steps, st.steps, st.error_test_failures, st.rhs_evals), (238, 217, 21, 1429));
+    assert!(
+        (st.current_step - 5.258587607119909e-04).abs() < 1e-10,
+        "h = {}",
+        st.current_step
+    );
+    assert_eq!(
+        (
+            st.attempted_steps,
+            st.steps,
+            st.error_test_failures,
+            st.rhs_evals
+        ),
+        (238, 217, 21, 1429)
+    );
 
     let (y, st) = run(None);
-    assert_eq!((st.attempted_steps, st.steps, st.error_test_failures, st.rhs_evals), (240, 216, 22, 1442));
+    assert_eq!(
+        (
+            st.attempted_steps,
+            st.steps,
+            st.error_test_failures,
+            st.rhs_evals
+        ),
+        (240, 216, 22, 1442)
+    );
     // The orbit is periodic: after one period it is back where it started, to the tolerance's
     // order (the close approach to the Earth amplifies errors).
-    assert!((y[0] - Arenstorf::Y0[0]).abs() < 1e-3 && y[1].abs() < 1e-3, "{y:?}");
+    assert!(
+        (y[0] - Arenstorf::Y0[0]).abs() < 1e-3 && y[1].abs() < 1e-3,
+        "{y:?}"
+    );
 }
 
 #[test]
 fn stiffness_test_fires_on_a_stiff_problem_only() {
     let run = |lambda: f64| {
-        let cfg = Rk45Config { tolerances: Tolerances::new(1e-6, 1e-9), stiffness_check_interval: 100, ..Default::default() };
+        let cfg = Rk45Config {
+            tolerances: Tolerances::new(1e-6, 1e-9),
+            stiffness_check_interval: 100,
+            ..Default::default()
+        };
         let mut s = Rk45::new(Decay { lambda }, 0.0, &[1.0], &cfg).unwrap();
         let mut y = [0.0];
         s.advance(10.0, &mut y).unwrap();
         s.stats().stiffness_detected_at
     };
-    assert!(!run(1e4).is_empty(), "λ = 1e4 over 10 s is stiff for an explicit method");
+    assert!(
+        !run(1e4).is_empty(),
+        "λ = 1e4 over 10 s is stiff for an explicit method"
+    );
     assert!(run(1.0).is_empty());
 }
 
@@ -195,15 +278,32 @@ fn bouncing_ball_events_match_analytic_times_on_both_backends() {
     let exact = ball.bounce_times(h0, e, n);
     let t_end = exact[n - 1] + 0.5 * (exact[n - 1] - exact[n - 2]);
     let mut event_lists = Vec::new();
-    for mut integ in backends(&ball, 0.0, &[h0, 0.0], Tolerances::new(1e-12, 1e-12), StepControl::default()) {
+    for mut integ in backends(
+        &ball,
+        0.0,
+        &[h0, 0.0],
+        Tolerances::new(1e-12, 1e-12),
+        StepControl::default(),
+    ) {
         let mut loc = EventLocator::new(vec![Direction::Decreasing], EventOptions::default());
-        let events = run_with_events(integ.as_mut(), &mut loc, t_end, |_, y| Some(vec![0.0, -e * y[1]])).unwrap();
+        let events = run_with_events(integ.as_mut(), &mut loc, t_end, |_, y| {
+            Some(vec![0.0, -e * y[1]])
+        })
+        .unwrap();
         let times: Vec<f64> = events.iter().map(|ev| ev.t).collect();
         assert_eq!(times.len(), n, "{}: {times:?}", integ.name());
         for (t, te) in times.iter().zip(&exact) {
-            assert!((t - te).abs() < 1e-10, "{}: event at {t}, exact {te}", integ.name());
+            assert!(
+                (t - te).abs() < 1e-10,
+                "{}: event at {t}, exact {te}",
+                integ.name()
+            );
         }
-        assert!(events.iter().all(|ev| ev.direction == Direction::Decreasing));
+        assert!(
+            events
+                .iter()
+                .all(|ev| ev.direction == Direction::Decreasing)
+        );
         event_lists.push(times);
     }
     // Same problem, same event list on both backends.
@@ -217,17 +317,35 @@ fn bouncing_ball_events_match_analytic_times_on_both_backends() {
 /// Two thresholds crossed inside one step come out as two events, in time order.
 #[test]
 fn two_roots_inside_one_step_are_both_found_in_order() {
-    let ramp = Ramp { rate: 2.0, levels: vec![1.4, 0.6] };
-    let step = StepControl { initial_step: Some(5.0), ..Default::default() };
+    let ramp = Ramp {
+        rate: 2.0,
+        levels: vec![1.4, 0.6],
+    };
+    let step = StepControl {
+        initial_step: Some(5.0),
+        ..Default::default()
+    };
     for mut integ in backends(&ramp, 0.0, &[0.0], Tolerances::new(1e-10, 1e-12), step) {
         let mut loc = EventLocator::new(either_way(&ramp), EventOptions::default());
         let events = run_with_events(integ.as_mut(), &mut loc, 5.0, |_, _| None).unwrap();
         let got: Vec<(usize, f64)> = events.iter().map(|e| (e.index, e.t)).collect();
         assert_eq!(got.len(), 2, "{}: {got:?}", integ.name());
-        assert_eq!((got[0].0, got[1].0), (1, 0), "{}: order {got:?}", integ.name());
-        assert!((got[0].1 - 0.3).abs() < 1e-10 && (got[1].1 - 0.7).abs() < 1e-10, "{}: {got:?}", integ.name());
+        assert_eq!(
+            (got[0].0, got[1].0),
+            (1, 0),
+            "{}: order {got:?}",
+            integ.name()
+        );
+        assert!(
+            (got[0].1 - 0.3).abs() < 1e-10 && (got[1].1 - 0.7).abs() < 1e-10,
+            "{}: {got:?}",
+            integ.name()
+        );
         if integ.name() == "rk45" {
-            assert!(integ.stats().steps <= 2, "the test needs both roots inside one RK45 step");
+            assert!(
+                integ.stats().steps <= 2,
+                "the test needs both roots inside one RK45 step"
+            );
         }
     }
 }
@@ -255,7 +373,13 @@ impl OdeSystem for ClockAlarm {
 
 #[test]
 fn a_root_exactly_at_a_step_end_is_reported_once() {
-    for mut integ in backends(&ClockAlarm, 0.0, &[1.0], Tolerances::new(1e-8, 1e-10), StepControl::default()) {
+    for mut integ in backends(
+        &ClockAlarm,
+        0.0,
+        &[1.0],
+        Tolerances::new(1e-8, 1e-10),
+        StepControl::default(),
+    ) {
         let mut loc = EventLocator::new(either_way(&ClockAlarm), EventOptions::default());
         let first = run_with_events(integ.as_mut(), &mut loc, 1.0, |_, _| None).unwrap();
         assert_eq!(first.len(), 1, "{}", integ.name());
@@ -284,26 +408,49 @@ fn interior_checks_find_a_double_crossing_inside_one_step() {
     let p = GrazingOscillator { level: 0.999 };
     let half_width = 0.999f64.acos();
     let two_pi = 2.0 * std::f64::consts::PI;
-    let step = StepControl { max_step: Some(0.5), initial_step: Some(0.5), ..Default::default() };
+    let step = StepControl {
+        max_step: Some(0.5),
+        initial_step: Some(0.5),
+        ..Default::default()
+    };
     let y0 = [0.1f64.cos(), -0.1f64.sin()];
     for checks in [0, 16] {
         let p2 = p;
         // RK45 at a loose tolerance takes the full 0.5 steps, so the double crossing falls
         // inside one step.
-        let cfg = Rk45Config { tolerances: Tolerances::new(1e-3, 1e-3), step: step.clone(), ..Default::default() };
+        let cfg = Rk45Config {
+            tolerances: Tolerances::new(1e-3, 1e-3),
+            step: step.clone(),
+            ..Default::default()
+        };
         let mut integ = Rk45::new(p2, 0.1, &y0, &cfg).unwrap();
-        let mut loc = EventLocator::new(either_way(&p), EventOptions { interior_checks: checks, ..Default::default() });
+        let mut loc = EventLocator::new(
+            either_way(&p),
+            EventOptions {
+                interior_checks: checks,
+                ..Default::default()
+            },
+        );
         let events = run_with_events(&mut integ, &mut loc, 7.0, |_, _| None).unwrap();
         if checks == 0 {
             // The case this test is about does occur: the step ends see no sign change.
-            assert!(events.is_empty(), "expected the end-only check to miss: {events:?}");
+            assert!(
+                events.is_empty(),
+                "expected the end-only check to miss: {events:?}"
+            );
         } else {
             assert_eq!(events.len(), 2, "{events:?}");
             assert_eq!(events[0].direction, Direction::Increasing);
             assert_eq!(events[1].direction, Direction::Decreasing);
             // Located on the interpolant of a 1e-3 solution: accurate to that order.
-            assert!((events[0].t - (two_pi - half_width)).abs() < 2e-2, "{events:?}");
-            assert!((events[1].t - (two_pi + half_width)).abs() < 2e-2, "{events:?}");
+            assert!(
+                (events[0].t - (two_pi - half_width)).abs() < 2e-2,
+                "{events:?}"
+            );
+            assert!(
+                (events[1].t - (two_pi + half_width)).abs() < 2e-2,
+                "{events:?}"
+            );
             assert!(events[0].t < events[1].t);
         }
     }
@@ -311,15 +458,32 @@ fn interior_checks_find_a_double_crossing_inside_one_step() {
 
 #[test]
 fn invalid_tolerances_are_errors_not_panics() {
-    for (rtol, atol) in [(0.0, 1e-8), (-1e-6, 1e-8), (1.0, 1e-8), (f64::NAN, 1e-8), (1e-6, -1.0), (1e-6, f64::INFINITY)] {
-        let cfg = Rk45Config { tolerances: Tolerances::new(rtol, atol), ..Default::default() };
-        let err = Rk45::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &cfg).err().expect("must fail");
+    for (rtol, atol) in [
+        (0.0, 1e-8),
+        (-1e-6, 1e-8),
+        (1.0, 1e-8),
+        (f64::NAN, 1e-8),
+        (1e-6, -1.0),
+        (1e-6, f64::INFINITY),
+    ] {
+        let cfg = Rk45Config {
+            tolerances: Tolerances::new(rtol, atol),
+            ..Default::default()
+        };
+        let err = Rk45::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &cfg)
+            .err()
+            .expect("must fail");
         assert!(matches!(err, SolverError::InvalidOption { .. }), "{err}");
         #[cfg(feature = "sundials")]
         {
             use evsim::cvode::{Cvode, CvodeConfig};
-            let cfg = CvodeConfig { tolerances: Tolerances::new(rtol, atol), ..Default::default() };
-            let err = Cvode::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &cfg).err().expect("must fail");
+            let cfg = CvodeConfig {
+                tolerances: Tolerances::new(rtol, atol),
+                ..Default::default()
+            };
+            let err = Cvode::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &cfg)
+                .err()
+                .expect("must fail");
             assert!(matches!(err, SolverError::InvalidOption { .. }), "{err}");
         }
     }

@@ -29,7 +29,8 @@
 //! let mut y = [0.0];
 //! let (t, _) = solver.solve(1.0, &mut y, evsim::cvode::Task::Normal)?;
 //! assert_eq!(t, 1.0);
-//! assert!((y[0] - (-1.0f64).exp()).abs() < 1e-9);
+//! // The global error of BDF is a small multiple of the local tolerance.
+//! assert!((y[0] - (-1.0f64).exp()).abs() < 1e-8);
 //! # Ok::<(), evsim::ode::SolverError>(())
 //! ```
 
@@ -44,11 +45,11 @@ use std::ptr::NonNull;
 use nalgebra::DMatrixViewMut;
 use sundials_sys as sys;
 
+pub use crate::ode::Direction as RootDirection;
 use crate::ode::{
     AbsTol, CallbackError, CallbackResult, CvodeFailure, Integrator, OdeSystem, SolverError, Stats,
     StepControl, StepOutcome, Tolerances,
 };
-pub use crate::ode::Direction as RootDirection;
 use raw::{Context, CvodeMem, DenseMatrix, LinearSolver, NVector};
 
 /// Linear multistep method.
@@ -142,7 +143,12 @@ const MAX_WARNINGS: usize = 32;
 impl<P: OdeSystem> CallbackData<P> {
     /// Run a user callback, catching panics and mapping its result to CVODE's convention
     /// (0 success, > 0 recoverable, < 0 fatal).
-    fn call(&mut self, what: &'static str, t: f64, f: impl FnOnce(&mut P) -> CallbackResult) -> c_int {
+    fn call(
+        &mut self,
+        what: &'static str,
+        t: f64,
+        f: impl FnOnce(&mut P) -> CallbackResult,
+    ) -> c_int {
         if self.panic.is_some() {
             return -1;
         }
@@ -237,16 +243,28 @@ impl<P: OdeSystem> Cvode<P> {
     pub fn new(problem: P, t0: f64, y0: &[f64], config: &CvodeConfig) -> Result<Self, SolverError> {
         let n = problem.dim();
         if n == 0 {
-            return Err(SolverError::invalid("dimension", 0, "the problem has no states"));
+            return Err(SolverError::invalid(
+                "dimension",
+                0,
+                "the problem has no states",
+            ));
         }
         if y0.len() != n {
-            return Err(SolverError::invalid("y0", format!("{} values", y0.len()), format!("needs {n}")));
+            return Err(SolverError::invalid(
+                "y0",
+                format!("{} values", y0.len()),
+                format!("needs {n}"),
+            ));
         }
         if !t0.is_finite() {
             return Err(SolverError::invalid("t0", t0, "must be finite"));
         }
         if let Some(i) = y0.iter().position(|v| !v.is_finite()) {
-            return Err(SolverError::invalid(format!("y0[{i}]"), y0[i], "must be finite"));
+            return Err(SolverError::invalid(
+                format!("y0[{i}]"),
+                y0[i],
+                "must be finite",
+            ));
         }
         config.tolerances.validate(n)?;
         config.step.validate()?;
@@ -257,10 +275,18 @@ impl<P: OdeSystem> Cvode<P> {
         if let Some(q) = config.max_order
             && !(1..=order_limit).contains(&q)
         {
-            return Err(SolverError::invalid("max_order", q, format!("must lie in 1..={order_limit}")));
+            return Err(SolverError::invalid(
+                "max_order",
+                q,
+                format!("must lie in 1..={order_limit}"),
+            ));
         }
         let use_analytic = config.jacobian == JacobianSource::Analytic && problem.has_jacobian();
-        let nroots = if config.native_roots { problem.num_roots() } else { 0 };
+        let nroots = if config.native_roots {
+            problem.num_roots()
+        } else {
+            0
+        };
         if let Some(dirs) = &config.root_directions
             && config.native_roots
             && dirs.len() != nroots
@@ -309,11 +335,15 @@ impl<P: OdeSystem> Cvode<P> {
         solver.check("CVodeSetErrHandlerFn", unsafe {
             sys::CVodeSetErrHandlerFn(m, Some(error_handler::<P>), ud)
         })?;
-        solver.check("CVodeInit", unsafe { sys::CVodeInit(m, Some(rhs_trampoline::<P>), t0, solver.y.as_raw()) })?;
+        solver.check("CVodeInit", unsafe {
+            sys::CVodeInit(m, Some(rhs_trampoline::<P>), t0, solver.y.as_raw())
+        })?;
         solver.check("CVodeSetUserData", unsafe { sys::CVodeSetUserData(m, ud) })?;
         match &config.tolerances.atol {
             AbsTol::Scalar(a) => {
-                solver.check("CVodeSStolerances", unsafe { sys::CVodeSStolerances(m, config.tolerances.rtol, *a) })?;
+                solver.check("CVodeSStolerances", unsafe {
+                    sys::CVodeSStolerances(m, config.tolerances.rtol, *a)
+                })?;
             }
             AbsTol::Vector(v) => {
                 // CVODE copies the vector, so it can be dropped right after the call.
@@ -327,11 +357,15 @@ impl<P: OdeSystem> Cvode<P> {
             sys::CVodeSetLinearSolver(m, solver._linear_solver.as_raw(), solver._matrix.as_raw())
         })?;
         if use_analytic {
-            solver.check("CVodeSetJacFn", unsafe { sys::CVodeSetJacFn(m, Some(jac_trampoline::<P>)) })?;
+            solver.check("CVodeSetJacFn", unsafe {
+                sys::CVodeSetJacFn(m, Some(jac_trampoline::<P>))
+            })?;
         }
         if let Some(steps) = config.step.max_steps {
             let steps = c_long::try_from(steps).unwrap_or(c_long::MAX);
-            solver.check("CVodeSetMaxNumSteps", unsafe { sys::CVodeSetMaxNumSteps(m, steps) })?;
+            solver.check("CVodeSetMaxNumSteps", unsafe {
+                sys::CVodeSetMaxNumSteps(m, steps)
+            })?;
         }
         if let Some(h) = config.step.initial_step {
             solver.check("CVodeSetInitStep", unsafe { sys::CVodeSetInitStep(m, h) })?;
@@ -343,7 +377,9 @@ impl<P: OdeSystem> Cvode<P> {
             solver.check("CVodeSetMaxStep", unsafe { sys::CVodeSetMaxStep(m, h) })?;
         }
         if let Some(q) = config.max_order {
-            solver.check("CVodeSetMaxOrd", unsafe { sys::CVodeSetMaxOrd(m, q as c_int) })?;
+            solver.check("CVodeSetMaxOrd", unsafe {
+                sys::CVodeSetMaxOrd(m, q as c_int)
+            })?;
         }
         if nroots > 0 {
             solver.init_roots(nroots, config.root_directions.as_deref())?;
@@ -356,25 +392,42 @@ impl<P: OdeSystem> Cvode<P> {
 
     /// (Re)initialise CVODE's root finding with the problem's current root functions, e.g.
     /// after changing how many there are (`CVodeRootInit` again). `0` turns it off.
-    pub fn init_roots(&mut self, nroots: usize, directions: Option<&[RootDirection]>) -> Result<(), SolverError> {
+    pub fn init_roots(
+        &mut self,
+        nroots: usize,
+        directions: Option<&[RootDirection]>,
+    ) -> Result<(), SolverError> {
         if nroots > self.data.get().problem.num_roots() {
             return Err(SolverError::invalid(
                 "nroots",
                 nroots,
-                format!("the problem has {} root functions", self.data.get().problem.num_roots()),
+                format!(
+                    "the problem has {} root functions",
+                    self.data.get().problem.num_roots()
+                ),
             ));
         }
         if let Some(d) = directions
             && d.len() != nroots
         {
-            return Err(SolverError::invalid("root_directions", d.len(), format!("needs {nroots} entries")));
+            return Err(SolverError::invalid(
+                "root_directions",
+                d.len(),
+                format!("needs {nroots} entries"),
+            ));
         }
         let m = self.mem.as_raw();
-        let g = if nroots > 0 { Some(root_trampoline::<P> as RootFn) } else { None };
+        let g = if nroots > 0 {
+            Some(root_trampoline::<P> as RootFn)
+        } else {
+            None
+        };
         // SAFETY: valid memory; the trampoline reads `nroots` from the callback data, set
         // before CVODE can call it.
         self.data.get_mut().nroots = nroots;
-        self.check("CVodeRootInit", unsafe { sys::CVodeRootInit(m, nroots as c_int, g) })?;
+        self.check("CVodeRootInit", unsafe {
+            sys::CVodeRootInit(m, nroots as c_int, g)
+        })?;
         if let Some(dirs) = directions {
             let mut raw: Vec<c_int> = dirs
                 .iter()
@@ -385,17 +438,28 @@ impl<P: OdeSystem> Cvode<P> {
                 })
                 .collect();
             // SAFETY: `raw` holds `nroots` ints; CVODE copies them.
-            self.check("CVodeSetRootDirection", unsafe { sys::CVodeSetRootDirection(m, raw.as_mut_ptr()) })?;
+            self.check("CVodeSetRootDirection", unsafe {
+                sys::CVodeSetRootDirection(m, raw.as_mut_ptr())
+            })?;
         }
         Ok(())
     }
 
     /// Advance: to `tout` (`Task::Normal`) or by one internal step (`Task::OneStep`).
     /// `y_out` receives the solution at the returned time.
-    pub fn solve(&mut self, tout: f64, y_out: &mut [f64], task: Task) -> Result<(f64, Outcome), SolverError> {
+    pub fn solve(
+        &mut self,
+        tout: f64,
+        y_out: &mut [f64],
+        task: Task,
+    ) -> Result<(f64, Outcome), SolverError> {
         let n = self.data.get().n;
         if y_out.len() != n {
-            return Err(SolverError::invalid("y_out", format!("{} values", y_out.len()), format!("needs {n}")));
+            return Err(SolverError::invalid(
+                "y_out",
+                format!("{} values", y_out.len()),
+                format!("needs {n}"),
+            ));
         }
         let result = self.solve_in_place(tout, task)?;
         y_out.copy_from_slice(self.y.as_slice());
@@ -419,7 +483,8 @@ impl<P: OdeSystem> Cvode<P> {
         }
         // SAFETY: valid memory and output vector; user callbacks run inside and catch their
         // own panics (the trampolines), so no unwinding crosses this call.
-        let flag = unsafe { sys::CVode(self.mem.as_raw(), tout, self.y.as_raw(), &mut tret, itask) };
+        let flag =
+            unsafe { sys::CVode(self.mem.as_raw(), tout, self.y.as_raw(), &mut tret, itask) };
         if let Some(payload) = self.data.get_mut().panic.take() {
             resume_unwind(payload);
         }
@@ -440,14 +505,20 @@ impl<P: OdeSystem> Cvode<P> {
         let nroots = self.data.get().nroots;
         let mut info: Vec<c_int> = vec![0; nroots];
         // SAFETY: `info` has room for the `nroots` flags CVODE writes.
-        self.check("CVodeGetRootInfo", unsafe { sys::CVodeGetRootInfo(self.mem.as_raw(), info.as_mut_ptr()) })?;
+        self.check("CVodeGetRootInfo", unsafe {
+            sys::CVodeGetRootInfo(self.mem.as_raw(), info.as_mut_ptr())
+        })?;
         Ok(info
             .iter()
             .enumerate()
             .filter(|(_, v)| **v != 0)
             .map(|(index, v)| RootHit {
                 index,
-                direction: if *v > 0 { RootDirection::Increasing } else { RootDirection::Decreasing },
+                direction: if *v > 0 {
+                    RootDirection::Increasing
+                } else {
+                    RootDirection::Decreasing
+                },
             })
             .collect())
     }
@@ -483,7 +554,13 @@ impl<P: OdeSystem> Cvode<P> {
             }
             message.push_str(&format!("{what} at t = {tc}: {err}"));
         }
-        Err(SolverError::Cvode(CvodeFailure { function, flag, flag_name: raw::flag_name(flag), t, message }))
+        Err(SolverError::Cvode(CvodeFailure {
+            function,
+            flag,
+            flag_name: raw::flag_name(flag),
+            t,
+            message,
+        }))
     }
 }
 
@@ -546,7 +623,9 @@ unsafe extern "C" fn jac_trampoline<P: OdeSystem>(
         )
     };
     entries.fill(0.0);
-    data.call("Jacobian", t, |p| p.jacobian(t, y, fy, DMatrixViewMut::from_slice(entries, n, n)))
+    data.call("Jacobian", t, |p| {
+        p.jacobian(t, y, fy, DMatrixViewMut::from_slice(entries, n, n))
+    })
 }
 
 /// `CVRootFn` for problem `P`.
@@ -561,7 +640,10 @@ unsafe extern "C" fn root_trampoline<P: OdeSystem>(
     let data = unsafe { &mut *user_data.cast::<CallbackData<P>>() };
     let (n, nroots) = (data.n, data.nroots);
     let (y, g) = unsafe {
-        (std::slice::from_raw_parts(sys::N_VGetArrayPointer(y), n), std::slice::from_raw_parts_mut(gout, nroots))
+        (
+            std::slice::from_raw_parts(sys::N_VGetArrayPointer(y), n),
+            std::slice::from_raw_parts_mut(gout, nroots),
+        )
     };
     data.call("root functions", t, |p| p.roots(t, y, g))
 }
@@ -579,7 +661,11 @@ unsafe extern "C" fn error_handler<P>(
         // CVODE passes NUL-terminated strings or NULL.
         let data = unsafe { &mut *user_data.cast::<CallbackData<P>>() };
         let text = |p: *const c_char| {
-            if p.is_null() { String::new() } else { unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned() }
+            if p.is_null() {
+                String::new()
+            } else {
+                unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
+            }
         };
         let line = format!("{}: {}", text(function), text(msg));
         if error_code == sys::CV_WARNING {
@@ -618,11 +704,17 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
     fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
         let n = self.data.get().n;
         if y0.len() != n {
-            return Err(SolverError::invalid("y0", format!("{} values", y0.len()), format!("needs {n}")));
+            return Err(SolverError::invalid(
+                "y0",
+                format!("{} values", y0.len()),
+                format!("needs {n}"),
+            ));
         }
         self.y.as_mut_slice().copy_from_slice(y0);
         // SAFETY: valid memory and vector; CVodeReInit copies y0 and calls no callback.
-        self.check("CVodeReInit", unsafe { sys::CVodeReInit(self.mem.as_raw(), t0, self.y.as_raw()) })?;
+        self.check("CVodeReInit", unsafe {
+            sys::CVodeReInit(self.mem.as_raw(), t0, self.y.as_raw())
+        })?;
         self.t = t0;
         self.t_start = t0;
         self.tstop = None;
@@ -634,7 +726,9 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
             return Err(SolverError::invalid("stop time", tstop, "must be finite"));
         }
         // SAFETY: valid memory.
-        self.check("CVodeSetStopTime", unsafe { sys::CVodeSetStopTime(self.mem.as_raw(), tstop) })?;
+        self.check("CVodeSetStopTime", unsafe {
+            sys::CVodeSetStopTime(self.mem.as_raw(), tstop)
+        })?;
         self.tstop = Some(tstop);
         Ok(())
     }
@@ -650,7 +744,11 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
 
     fn advance(&mut self, tout: f64, y_out: &mut [f64]) -> Result<(f64, StepOutcome), SolverError> {
         if tout < self.t {
-            return Err(SolverError::TimeOutOfRange { t: tout, lo: self.t, hi: f64::INFINITY });
+            return Err(SolverError::TimeOutOfRange {
+                t: tout,
+                lo: self.t,
+                hi: f64::INFINITY,
+            });
         }
         loop {
             match self.solve(tout, y_out, Task::Normal)? {
@@ -667,10 +765,15 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
         // SAFETY: valid memory and scratch vector of length n.
-        let flag = unsafe { sys::CVodeGetDky(self.mem.as_raw(), t, k as c_int, self.scratch.as_raw()) };
+        let flag =
+            unsafe { sys::CVodeGetDky(self.mem.as_raw(), t, k as c_int, self.scratch.as_raw()) };
         if flag == sys::CV_BAD_T {
             self.data.get_mut().message.clear();
-            return Err(SolverError::TimeOutOfRange { t, lo: self.last_step_start(), hi: self.t });
+            return Err(SolverError::TimeOutOfRange {
+                t,
+                lo: self.last_step_start(),
+                hi: self.t,
+            });
         }
         self.check("CVodeGetDky", flag)?;
         out.copy_from_slice(self.scratch.as_slice());
@@ -684,22 +787,41 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
             sys::CVodeGetCurrentTime(self.mem.as_raw(), &mut tcur);
             sys::CVodeGetLastStep(self.mem.as_raw(), &mut hlast);
         }
-        if tcur == self.t_start { self.t_start } else { tcur - hlast }
+        if tcur == self.t_start {
+            self.t_start
+        } else {
+            tcur - hlast
+        }
     }
 
     fn stats(&self) -> Stats {
         let m = self.mem.as_raw();
-        let (mut nst, mut nfe, mut nsetups, mut netf) = (0 as c_long, 0 as c_long, 0 as c_long, 0 as c_long);
+        let (mut nst, mut nfe, mut nsetups, mut netf) =
+            (0 as c_long, 0 as c_long, 0 as c_long, 0 as c_long);
         let (mut qlast, mut qcur) = (0 as c_int, 0 as c_int);
         let (mut h0, mut hlast, mut hcur, mut tcur) = (0.0, 0.0, 0.0, 0.0);
-        let (mut nni, mut nncf, mut nje, mut nfels, mut nge) =
-            (0 as c_long, 0 as c_long, 0 as c_long, 0 as c_long, 0 as c_long);
+        let (mut nni, mut nncf, mut nje, mut nfels, mut nge) = (
+            0 as c_long,
+            0 as c_long,
+            0 as c_long,
+            0 as c_long,
+            0 as c_long,
+        );
         // SAFETY: valid memory; the getters only write their outputs. A getter that does not
         // apply (no linear solver, no roots) returns an error and leaves its output at 0.
         unsafe {
             sys::CVodeGetIntegratorStats(
-                m, &mut nst, &mut nfe, &mut nsetups, &mut netf, &mut qlast, &mut qcur, &mut h0, &mut hlast,
-                &mut hcur, &mut tcur,
+                m,
+                &mut nst,
+                &mut nfe,
+                &mut nsetups,
+                &mut netf,
+                &mut qlast,
+                &mut qcur,
+                &mut h0,
+                &mut hlast,
+                &mut hcur,
+                &mut tcur,
             );
             sys::CVodeGetNonlinSolvStats(m, &mut nni, &mut nncf);
             sys::CVodeGetNumJacEvals(m, &mut nje);

@@ -82,7 +82,8 @@ pub(crate) struct NVector {
 
 impl NVector {
     pub(crate) fn new(len: usize, ctx: &Context) -> Result<Self, SolverError> {
-        let n = i64::try_from(len).map_err(|_| SolverError::invalid("dimension", len, "too large"))?;
+        let n =
+            i64::try_from(len).map_err(|_| SolverError::invalid("dimension", len, "too large"))?;
         // SAFETY: N_VNew_Serial allocates a vector of n doubles owned by the returned object.
         let raw = unsafe { sys::N_VNew_Serial(n, ctx.as_raw()) };
         let raw = NonNull::new(raw).ok_or_else(|| allocation_failure("N_VNew_Serial"))?;
@@ -127,7 +128,9 @@ impl DenseMatrix {
         let n = n as i64;
         // SAFETY: SUNDenseMatrix allocates an n-by-n matrix or returns NULL.
         let raw = unsafe { sys::SUNDenseMatrix(n, n, ctx.as_raw()) };
-        NonNull::new(raw).map(DenseMatrix).ok_or_else(|| allocation_failure("SUNDenseMatrix"))
+        NonNull::new(raw)
+            .map(DenseMatrix)
+            .ok_or_else(|| allocation_failure("SUNDenseMatrix"))
     }
 
     pub(crate) fn as_raw(&self) -> sys::SUNMatrix {
@@ -147,11 +150,17 @@ impl Drop for DenseMatrix {
 pub(crate) struct LinearSolver(NonNull<sys::_generic_SUNLinearSolver>);
 
 impl LinearSolver {
-    pub(crate) fn dense(template: &NVector, matrix: &DenseMatrix, ctx: &Context) -> Result<Self, SolverError> {
+    pub(crate) fn dense(
+        template: &NVector,
+        matrix: &DenseMatrix,
+        ctx: &Context,
+    ) -> Result<Self, SolverError> {
         // SAFETY: the template vector and matrix are valid; the solver keeps no reference to
         // the template and is freed before the matrix.
         let raw = unsafe { sys::SUNLinSol_Dense(template.as_raw(), matrix.as_raw(), ctx.as_raw()) };
-        NonNull::new(raw).map(LinearSolver).ok_or_else(|| allocation_failure("SUNLinSol_Dense"))
+        NonNull::new(raw)
+            .map(LinearSolver)
+            .ok_or_else(|| allocation_failure("SUNLinSol_Dense"))
     }
 
     pub(crate) fn as_raw(&self) -> sys::SUNLinearSolver {
@@ -173,7 +182,9 @@ impl CvodeMem {
     pub(crate) fn new(lmm: i32, ctx: &Context) -> Result<Self, SolverError> {
         // SAFETY: CVodeCreate allocates solver memory or returns NULL.
         let raw = unsafe { sys::CVodeCreate(lmm, ctx.as_raw()) };
-        NonNull::new(raw).map(CvodeMem).ok_or_else(|| allocation_failure("CVodeCreate"))
+        NonNull::new(raw)
+            .map(CvodeMem)
+            .ok_or_else(|| allocation_failure("CVodeCreate"))
     }
 
     pub(crate) fn as_raw(&self) -> *mut c_void {

@@ -27,7 +27,10 @@ pub struct EventOptions {
 
 impl Default for EventOptions {
     fn default() -> Self {
-        EventOptions { time_tol: 1e-13, interior_checks: 0 }
+        EventOptions {
+            time_tol: 1e-13,
+            interior_checks: 0,
+        }
     }
 }
 
@@ -117,7 +120,12 @@ impl EventLocator {
 
     /// g at `t` into `self.g`; with `interpolate`, y(t) from the dense output, else from
     /// `self.y` as it stands.
-    fn eval_at<I: Integrator + ?Sized>(&mut self, integ: &mut I, t: f64, interpolate: bool) -> Result<(), SolverError> {
+    fn eval_at<I: Integrator + ?Sized>(
+        &mut self,
+        integ: &mut I,
+        t: f64,
+        interpolate: bool,
+    ) -> Result<(), SolverError> {
         if interpolate {
             integ.dense(t, 0, &mut self.y)?;
         }
@@ -125,13 +133,20 @@ impl EventLocator {
         integ
             .problem_mut()
             .roots(t, &self.y, &mut self.g)
-            .map_err(|source| SolverError::Callback { what: "root functions", t, source })
+            .map_err(|source| SolverError::Callback {
+                what: "root functions",
+                t,
+                source,
+            })
     }
 
     /// The earliest crossing(s) in the part of the last step not yet scanned, or `None` when
     /// there is none up to the integrator's current time. Several events come back together
     /// when they lie within the time tolerance of each other.
-    pub fn next_event<I: Integrator + ?Sized>(&mut self, integ: &mut I) -> Result<Option<Vec<Event>>, SolverError> {
+    pub fn next_event<I: Integrator + ?Sized>(
+        &mut self,
+        integ: &mut I,
+    ) -> Result<Option<Vec<Event>>, SolverError> {
         let t_hi = integ.t();
         if self.directions.is_empty() || !(t_hi > self.t_lo) {
             self.t_lo = t_hi;
@@ -144,7 +159,11 @@ impl EventLocator {
         let mut prev_sign = self.sign_lo.clone();
         for j in 1..=checks + 1 {
             let at_end = j == checks + 1;
-            let s = if at_end { t_hi } else { t0 + span * j as f64 / (checks + 1) as f64 };
+            let s = if at_end {
+                t_hi
+            } else {
+                t0 + span * j as f64 / (checks + 1) as f64
+            };
             if at_end {
                 self.y.copy_from_slice(integ.y());
             }
@@ -156,7 +175,11 @@ impl EventLocator {
                 if before == 0 {
                     prev_sign[i] = now;
                 } else if now != before {
-                    let way = if before < 0 { Direction::Increasing } else { Direction::Decreasing };
+                    let way = if before < 0 {
+                        Direction::Increasing
+                    } else {
+                        Direction::Decreasing
+                    };
                     if self.directions[i].accepts(way) {
                         crossed.push((i, way));
                     } else {
@@ -168,7 +191,11 @@ impl EventLocator {
                 let mut located = Vec::with_capacity(crossed.len());
                 for &(i, way) in &crossed {
                     let t_root = self.illinois(integ, i, (prev_t, prev_g[i]), (s, g_s[i]))?;
-                    located.push(Event { t: t_root, index: i, direction: way });
+                    located.push(Event {
+                        t: t_root,
+                        index: i,
+                        direction: way,
+                    });
                 }
                 let t_first = located.iter().map(|e| e.t).fold(f64::INFINITY, f64::min);
                 let tol = self.tolerance(t_first);
@@ -188,7 +215,11 @@ impl EventLocator {
                 }
                 for e in &located {
                     // On the crossed side, or undecided if exactly zero there.
-                    let after = if e.direction == Direction::Increasing { 1 } else { -1 };
+                    let after = if e.direction == Direction::Increasing {
+                        1
+                    } else {
+                        -1
+                    };
                     if self.sign_lo[e.index] != after {
                         self.sign_lo[e.index] = 0;
                     }

@@ -58,7 +58,9 @@ pub trait OdeSystem {
         jac: DMatrixViewMut<'_, f64>,
     ) -> CallbackResult {
         let _ = (t, y, fy, jac);
-        Err(CallbackError::Fatal("this problem has no analytic Jacobian".into()))
+        Err(CallbackError::Fatal(
+            "this problem has no analytic Jacobian".into(),
+        ))
     }
 
     /// Number of root functions.
@@ -151,13 +153,20 @@ pub struct Tolerances {
 impl Tolerances {
     /// Scalar relative and absolute tolerances.
     pub fn new(rtol: f64, atol: f64) -> Self {
-        Tolerances { rtol, atol: AbsTol::Scalar(atol) }
+        Tolerances {
+            rtol,
+            atol: AbsTol::Scalar(atol),
+        }
     }
 
     /// Check the tolerances against a problem of dimension `n`.
     pub fn validate(&self, n: usize) -> Result<(), SolverError> {
         if !(self.rtol.is_finite() && self.rtol > 0.0 && self.rtol < 1.0) {
-            return Err(SolverError::invalid("rtol", self.rtol, "must be finite and lie in (0, 1)"));
+            return Err(SolverError::invalid(
+                "rtol",
+                self.rtol,
+                "must be finite and lie in (0, 1)",
+            ));
         }
         match &self.atol {
             AbsTol::Scalar(a) if !(a.is_finite() && *a >= 0.0) => {
@@ -203,9 +212,11 @@ pub struct StepControl {
 impl StepControl {
     /// Check that every given value is finite and positive.
     pub fn validate(&self) -> Result<(), SolverError> {
-        for (name, value) in
-            [("initial_step", self.initial_step), ("min_step", self.min_step), ("max_step", self.max_step)]
-        {
+        for (name, value) in [
+            ("initial_step", self.initial_step),
+            ("min_step", self.min_step),
+            ("max_step", self.max_step),
+        ] {
             if let Some(h) = value
                 && !(h.is_finite() && h > 0.0)
             {
@@ -218,7 +229,11 @@ impl StepControl {
         if let (Some(lo), Some(hi)) = (self.min_step, self.max_step)
             && lo > hi
         {
-            return Err(SolverError::invalid("min_step", lo, format!("exceeds max_step = {hi}")));
+            return Err(SolverError::invalid(
+                "min_step",
+                lo,
+                format!("exceeds max_step = {hi}"),
+            ));
         }
         Ok(())
     }
@@ -296,20 +311,29 @@ impl Stats {
         self.current_step = later.current_step;
         self.last_order = later.last_order;
         self.current_order = later.current_order;
-        self.stiffness_detected_at.extend_from_slice(&later.stiffness_detected_at);
+        self.stiffness_detected_at
+            .extend_from_slice(&later.stiffness_detected_at);
     }
 }
 
 impl fmt::Display for Stats {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         writeln!(f, "Steps                        = {}", self.steps)?;
-        writeln!(f, "Error test fails             = {}", self.error_test_failures)?;
+        writeln!(
+            f,
+            "Error test fails             = {}",
+            self.error_test_failures
+        )?;
         writeln!(f, "RHS fn evals                 = {}", self.rhs_evals)?;
         writeln!(f, "LS RHS fn evals              = {}", self.ls_rhs_evals)?;
         writeln!(f, "Jac fn evals                 = {}", self.jac_evals)?;
         writeln!(f, "LS setups                    = {}", self.ls_setups)?;
         writeln!(f, "NLS iters                    = {}", self.nonlinear_iters)?;
-        writeln!(f, "NLS fails                    = {}", self.nonlinear_conv_failures)?;
+        writeln!(
+            f,
+            "NLS fails                    = {}",
+            self.nonlinear_conv_failures
+        )?;
         writeln!(f, "Root fn evals                = {}", self.root_evals)?;
         if self.attempted_steps > 0 {
             writeln!(f, "Attempted steps              = {}", self.attempted_steps)?;
@@ -321,7 +345,11 @@ impl fmt::Display for Stats {
         writeln!(f, "Last method order            = {}", self.last_order)?;
         write!(f, "Current method order         = {}", self.current_order)?;
         if !self.stiffness_detected_at.is_empty() {
-            write!(f, "\nStiffness detected at t      = {:?}", self.stiffness_detected_at)?;
+            write!(
+                f,
+                "\nStiffness detected at t      = {:?}",
+                self.stiffness_detected_at
+            )?;
         }
         Ok(())
     }
@@ -344,7 +372,11 @@ pub struct CvodeFailure {
 
 impl fmt::Display for CvodeFailure {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{} failed with {} ({}) at t = {}", self.function, self.flag_name, self.flag, self.t)?;
+        write!(
+            f,
+            "{} failed with {} ({}) at t = {}",
+            self.function, self.flag_name, self.flag, self.t
+        )?;
         if !self.message.is_empty() {
             write!(f, ": {}", self.message)?;
         }
@@ -419,8 +451,16 @@ pub enum SolverError {
 
 impl SolverError {
     /// An [`SolverError::InvalidOption`] for `name = value`.
-    pub fn invalid(name: impl Into<String>, value: impl fmt::Display, reason: impl Into<String>) -> Self {
-        SolverError::InvalidOption { name: name.into(), value: value.to_string(), reason: reason.into() }
+    pub fn invalid(
+        name: impl Into<String>,
+        value: impl fmt::Display,
+        reason: impl Into<String>,
+    ) -> Self {
+        SolverError::InvalidOption {
+            name: name.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
     }
 
     /// The time the solver had reached when it failed, where one is known.

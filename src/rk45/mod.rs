@@ -79,7 +79,11 @@ impl<P: OdeSystem> Rk45<P> {
     pub fn new(problem: P, t0: f64, y0: &[f64], config: &Rk45Config) -> Result<Self, SolverError> {
         let n = problem.dim();
         if n == 0 {
-            return Err(SolverError::invalid("dimension", 0, "the problem has no states"));
+            return Err(SolverError::invalid(
+                "dimension",
+                0,
+                "the problem has no states",
+            ));
         }
         config.tolerances.validate(n)?;
         config.step.validate()?;
@@ -89,11 +93,19 @@ impl<P: OdeSystem> Rk45<P> {
             ("beta", config.beta, 0.0, 0.2),
         ] {
             if !(v.is_finite() && v > lo && v < hi) && !(name == "beta" && v == 0.0) {
-                return Err(SolverError::invalid(name, v, format!("must lie in ({lo}, {hi})")));
+                return Err(SolverError::invalid(
+                    name,
+                    v,
+                    format!("must lie in ({lo}, {hi})"),
+                ));
             }
         }
         if !(config.fac_max.is_finite() && config.fac_max > 1.0) {
-            return Err(SolverError::invalid("fac_max", config.fac_max, "must be finite and > 1"));
+            return Err(SolverError::invalid(
+                "fac_max",
+                config.fac_max,
+                "must be finite and > 1",
+            ));
         }
         let zeros = || vec![0.0; n];
         let mut me = Rk45 {
@@ -132,10 +144,17 @@ impl<P: OdeSystem> Rk45<P> {
     /// Evaluate the right-hand side into `k[stage]` at `(t, y_or_stage)`.
     fn eval(&mut self, stage: usize, t: f64, use_stage: bool) -> Result<(), CallbackError> {
         self.stats.rhs_evals += 1;
-        let y = if use_stage { &self.y_stage } else { &self.y_new };
+        let y = if use_stage {
+            &self.y_stage
+        } else {
+            &self.y_new
+        };
         self.problem.rhs(t, y, &mut self.k[stage])?;
         if let Some(i) = self.k[stage].iter().position(|v| !v.is_finite()) {
-            return Err(CallbackError::Recoverable(format!("non-finite derivative dy[{i}]/dt = {}", self.k[stage][i])));
+            return Err(CallbackError::Recoverable(format!(
+                "non-finite derivative dy[{i}]/dt = {}",
+                self.k[stage][i]
+            )));
         }
         Ok(())
     }
@@ -155,7 +174,11 @@ impl<P: OdeSystem> Rk45<P> {
         let t = self.t;
         self.stats.rhs_evals += 1;
         let rhs = self.problem.rhs(t, &self.y, &mut self.k[0]);
-        rhs.map_err(|source| SolverError::Callback { what: "right-hand side", t, source })?;
+        rhs.map_err(|source| SolverError::Callback {
+            what: "right-hand side",
+            t,
+            source,
+        })?;
         if self.k[0].iter().any(|v| !v.is_finite()) {
             return Err(SolverError::NonFinite { t });
         }
@@ -181,7 +204,11 @@ impl<P: OdeSystem> Rk45<P> {
             dnf += (self.k[0][i] / sk).powi(2);
             dny += (self.y[i] / sk).powi(2);
         }
-        let mut h = if dnf <= 1e-10 || dny <= 1e-10 { 1e-6 } else { (dny / dnf).sqrt() * 0.01 };
+        let mut h = if dnf <= 1e-10 || dny <= 1e-10 {
+            1e-6
+        } else {
+            (dny / dnf).sqrt() * 0.01
+        };
         h = h.min(h_max);
         for i in 0..n {
             self.y_stage[i] = self.y[i] + h * self.k[0][i];
@@ -190,7 +217,11 @@ impl<P: OdeSystem> Rk45<P> {
         self.stats.rhs_evals += 1;
         // k[1] is free before the first step: use it for f(t + h, y + h f).
         let rhs = self.problem.rhs(t1, &self.y_stage, &mut self.k[1]);
-        rhs.map_err(|source| SolverError::Callback { what: "right-hand side", t: t1, source })?;
+        rhs.map_err(|source| SolverError::Callback {
+            what: "right-hand side",
+            t: t1,
+            source,
+        })?;
         let mut der2: f64 = 0.0;
         for i in 0..n {
             let sk = self.atol(i) + self.config.tolerances.rtol * self.y[i].abs();
@@ -198,7 +229,11 @@ impl<P: OdeSystem> Rk45<P> {
         }
         let der2 = der2.sqrt() / h;
         let der12 = der2.abs().max(dnf.sqrt());
-        let h1 = if der12 <= 1e-15 { (h.abs() * 1e-3).max(1e-6) } else { (0.01 / der12).powf(1.0 / 5.0) };
+        let h1 = if der12 <= 1e-15 {
+            (h.abs() * 1e-3).max(1e-6)
+        } else {
+            (0.01 / der12).powf(1.0 / 5.0)
+        };
         let h = (100.0 * h.abs()).min(h1).min(h_max);
         if !(h.is_finite() && h > 0.0) {
             return Err(SolverError::StepSizeTooSmall { t: self.t, h });
@@ -228,7 +263,13 @@ impl<P: OdeSystem> Rk45<P> {
             match self.eval(s, ts, target_is_stage) {
                 Ok(()) => {}
                 Err(CallbackError::Recoverable(_)) => return Ok(None),
-                Err(source) => return Err(SolverError::Callback { what: "right-hand side", t: ts, source }),
+                Err(source) => {
+                    return Err(SolverError::Callback {
+                        what: "right-hand side",
+                        t: ts,
+                        source,
+                    });
+                }
             }
         }
         // Stage 6 was evaluated at the stage vector; keep it for the stiffness test.
@@ -254,7 +295,11 @@ impl<P: OdeSystem> Rk45<P> {
             num += (self.k[6][i] - self.k[5][i]).powi(2);
             den += (self.y_new[i] - self.y_stage[i]).powi(2);
         }
-        let h_lambda = if den > 0.0 { h.abs() * (num / den).sqrt() } else { 0.0 };
+        let h_lambda = if den > 0.0 {
+            h.abs() * (num / den).sqrt()
+        } else {
+            0.0
+        };
         if h_lambda > 3.25 {
             self.nonstiff_count = 0;
             self.stiff_count += 1;
@@ -311,13 +356,21 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
 
     fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
         if y0.len() != self.n {
-            return Err(SolverError::invalid("y0", format!("{} values", y0.len()), format!("needs {}", self.n)));
+            return Err(SolverError::invalid(
+                "y0",
+                format!("{} values", y0.len()),
+                format!("needs {}", self.n),
+            ));
         }
         if !t0.is_finite() {
             return Err(SolverError::invalid("t0", t0, "must be finite"));
         }
         if let Some(i) = y0.iter().position(|v| !v.is_finite()) {
-            return Err(SolverError::invalid(format!("y0[{i}]"), y0[i], "must be finite"));
+            return Err(SolverError::invalid(
+                format!("y0[{i}]"),
+                y0[i],
+                "must be finite",
+            ));
         }
         self.t = t0;
         self.t_old = t0;
@@ -328,7 +381,11 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         self.reject = false;
         self.tstop = None;
         self.k1_fresh = false;
-        self.stats = Stats { last_order: 5, current_order: 5, ..Stats::default() };
+        self.stats = Stats {
+            last_order: 5,
+            current_order: 5,
+            ..Stats::default()
+        };
         self.stiff_count = 0;
         self.nonstiff_count = 0;
         Ok(())
@@ -336,7 +393,11 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
 
     fn set_stop_time(&mut self, tstop: f64) -> Result<(), SolverError> {
         if !tstop.is_finite() || tstop < self.t {
-            return Err(SolverError::invalid("stop time", tstop, format!("must be finite and >= t = {}", self.t)));
+            return Err(SolverError::invalid(
+                "stop time",
+                tstop,
+                format!("must be finite and >= t = {}", self.t),
+            ));
         }
         self.tstop = Some(tstop);
         Ok(())
@@ -356,7 +417,9 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         let safe = self.config.safety;
         loop {
             let mut h = self.h;
-            if 0.1 * h.abs() <= self.t.abs() * UROUND || self.config.step.min_step.is_some_and(|hmin| h < hmin) {
+            if 0.1 * h.abs() <= self.t.abs() * UROUND
+                || self.config.step.min_step.is_some_and(|hmin| h < hmin)
+            {
                 return Err(SolverError::StepSizeTooSmall { t: self.t, h });
             }
             let mut last = false;
@@ -388,7 +451,11 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
                 self.t_old = self.t;
                 self.h_old = h;
                 // Land on the stop time exactly, not on t + (ts - t), which can round off it.
-                self.t = if last { self.tstop.unwrap_or(self.t + h) } else { self.t + h };
+                self.t = if last {
+                    self.tstop.unwrap_or(self.t + h)
+                } else {
+                    self.t + h
+                };
                 if let Some(hmax) = self.config.step.max_step {
                     h_new = h_new.min(hmax);
                 }
@@ -418,13 +485,21 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
 
     fn advance(&mut self, tout: f64, y_out: &mut [f64]) -> Result<(f64, StepOutcome), SolverError> {
         if tout < self.t {
-            return Err(SolverError::TimeOutOfRange { t: tout, lo: self.t, hi: f64::INFINITY });
+            return Err(SolverError::TimeOutOfRange {
+                t: tout,
+                lo: self.t,
+                hi: f64::INFINITY,
+            });
         }
         let max_steps = self.config.step.max_steps.unwrap_or(u64::MAX);
         let mut taken = 0;
         while self.t < tout {
             if taken == max_steps {
-                return Err(SolverError::TooManySteps { t: self.t, tout, max_steps });
+                return Err(SolverError::TooManySteps {
+                    t: self.t,
+                    tout,
+                    max_steps,
+                });
             }
             taken += 1;
             if self.step()? == StepOutcome::StopTime {
@@ -455,7 +530,8 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         match k {
             0 => {
                 for i in 0..self.n {
-                    out[i] = r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])));
+                    out[i] =
+                        r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])));
                 }
             }
             1 => {
@@ -470,7 +546,13 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
                     out[i] = (c + s * dc) / h;
                 }
             }
-            _ => return Err(SolverError::invalid("k", k, "RK45 dense output gives k = 0 or 1")),
+            _ => {
+                return Err(SolverError::invalid(
+                    "k",
+                    k,
+                    "RK45 dense output gives k = 0 or 1",
+                ));
+            }
         }
         Ok(())
     }

@@ -1,0 +1,164 @@
+//! Physical parameters (MODEL.md, "States, parameters, derived constants") and the model
+//! variants that fix the case study's shortcomings.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// The vehicle's parameters, in the units a scenario file uses. `Default` is the case
+/// study's table (Sec. 6).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Params {
+    /// Battery capacity Q, in A·h.
+    pub capacity_ah: f64,
+    /// Nominal battery voltage V_n, in V.
+    pub nominal_voltage: f64,
+    /// Battery internal resistance, in Ω.
+    pub battery_resistance: f64,
+    /// Armature resistance, in Ω.
+    pub armature_resistance: f64,
+    /// Torque constant α (= back-EMF constant), in N·m/A.
+    pub torque_constant: f64,
+    /// Viscous friction b of each axle (motor and driven), in N·m·s.
+    pub viscous_friction: f64,
+    /// Vehicle mass M, in kg.
+    pub mass: f64,
+    /// Tire radius r_t, in m.
+    pub tire_radius: f64,
+    /// Smallest CVT ratio m_min (wheel speed over motor speed).
+    pub ratio_min: f64,
+    /// Largest CVT ratio m_max.
+    pub ratio_max: f64,
+    /// Braking torque T_b, in N·m.
+    pub brake_torque: f64,
+    /// Width δ of the brake model's saturation band, in rad/s.
+    pub delta: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            capacity_ah: 180.0,
+            nominal_voltage: 48.0,
+            battery_resistance: 0.0001,
+            armature_resistance: 1.5,
+            torque_constant: 10.0,
+            viscous_friction: 0.1,
+            mass: 200.0,
+            tire_radius: 0.3,
+            ratio_min: 0.1,
+            ratio_max: 10.0,
+            brake_torque: 200.0,
+            delta: 1e-3,
+        }
+    }
+}
+
+impl Params {
+    /// Every physical parameter finite and > 0, and m_min < m_max.
+    pub fn validate(&self) -> Result<()> {
+        for (name, value) in self.fields() {
+            if !value.is_finite() {
+                return Err(Error::invalid(name, value, "must be a finite number"));
+            }
+            if value <= 0.0 {
+                return Err(Error::invalid(name, value, "must be > 0"));
+            }
+        }
+        if self.ratio_min >= self.ratio_max {
+            return Err(Error::invalid(
+                "ratio_min",
+                self.ratio_min,
+                format!("must be less than ratio_max = {}", self.ratio_max),
+            ));
+        }
+        Ok(())
+    }
+
+    fn fields(&self) -> [(&'static str, f64); 12] {
+        [
+            ("capacity_ah", self.capacity_ah),
+            ("nominal_voltage", self.nominal_voltage),
+            ("battery_resistance", self.battery_resistance),
+            ("armature_resistance", self.armature_resistance),
+            ("torque_constant", self.torque_constant),
+            ("viscous_friction", self.viscous_friction),
+            ("mass", self.mass),
+            ("tire_radius", self.tire_radius),
+            ("ratio_min", self.ratio_min),
+            ("ratio_max", self.ratio_max),
+            ("brake_torque", self.brake_torque),
+            ("delta", self.delta),
+        ]
+    }
+
+    /// Battery capacity Q in coulombs.
+    pub fn capacity_coulombs(&self) -> f64 {
+        3600.0 * self.capacity_ah
+    }
+
+    /// Battery capacitance C_b = Q / V_n, in F.
+    pub fn capacitance(&self) -> f64 {
+        self.capacity_coulombs() / self.nominal_voltage
+    }
+
+    /// Initial charge of the C element, q10 = C_b · V_n, in C.
+    pub fn initial_charge(&self) -> f64 {
+        self.capacitance() * self.nominal_voltage
+    }
+
+    /// R_bA: battery and armature resistances in series, one element in the bond graph.
+    pub fn resistance(&self) -> f64 {
+        self.battery_resistance + self.armature_resistance
+    }
+}
+
+/// Which voltage drives the circuit (MODEL.md, "Variants").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum BatteryVoltage {
+    /// e1 = q1 / C_b, as Eqs. (13)–(14) print it: the voltage rises as the battery discharges.
+    #[default]
+    Seed,
+    /// e1 = q_batt / C_b with q_batt = 2 q10 − q1 (Sec. 4.1–4.2).
+    Consistent,
+}
+
+/// Where the battery is disconnected (MODEL.md, "Variants").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Cutoff {
+    /// Only where θ = 0, as the case study says.
+    #[default]
+    Zero,
+    /// Wherever θ ≤ 0, so the motor does not push against the brakes.
+    NonPositive,
+}
+
+/// The model variants.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct Variants {
+    /// Battery-voltage variant.
+    pub battery_voltage: BatteryVoltage,
+    /// Cutoff variant.
+    pub cutoff: Cutoff,
+}
+
+impl std::fmt::Display for BatteryVoltage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            BatteryVoltage::Seed => "seed",
+            BatteryVoltage::Consistent => "consistent",
+        })
+    }
+}
+
+impl std::fmt::Display for Cutoff {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Cutoff::Zero => "zero",
+            Cutoff::NonPositive => "non-positive",
+        })
+    }
+}

@@ -1,0 +1,609 @@
+//! The hybrid simulation: the drive split into segments of constant stick sign, the discrete
+//! modes frozen on each, the brake's saturation edges located as events inside brake
+//! segments and the integration restarted at every discontinuity. Runs on either backend
+//! through [`Integrator`]; the model never sees which.
+
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::model::{Boundary, EvModel, N_STATES, Outputs, Segment};
+use crate::ode::events::{Event, EventLocator, EventOptions};
+use crate::ode::{
+    AbsTol, Direction, Integrator, SolverError, Stats, StepControl, StepOutcome, Tolerances,
+};
+use crate::rk45::{Rk45, Rk45Config};
+use crate::scenario::Scenario;
+
+/// Which backend integrates.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum SolverKind {
+    /// SUNDIALS CVODE, BDF with a dense direct linear solver (feature `sundials`).
+    Cvode,
+    /// Native Dormand–Prince 5(4).
+    Rk45,
+}
+
+impl SolverKind {
+    /// The other backend (the default reference of a tolerance study).
+    pub fn other(self) -> SolverKind {
+        match self {
+            SolverKind::Cvode => SolverKind::Rk45,
+            SolverKind::Rk45 => SolverKind::Cvode,
+        }
+    }
+
+    /// Whether this build has the backend.
+    pub fn available(self) -> bool {
+        match self {
+            SolverKind::Cvode => cfg!(feature = "sundials"),
+            SolverKind::Rk45 => true,
+        }
+    }
+}
+
+impl std::fmt::Display for SolverKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            SolverKind::Cvode => "cvode",
+            SolverKind::Rk45 => "rk45",
+        })
+    }
+}
+
+/// Where CVODE's Newton iteration gets its Jacobian.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum Jacobian {
+    /// The model's analytic Jacobian.
+    #[default]
+    Analytic,
+    /// CVODE's difference quotients.
+    DifferenceQuotient,
+}
+
+/// Solver and output options of a simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimOptions {
+    /// Backend.
+    pub solver: SolverKind,
+    /// Relative tolerance, in (0, 1).
+    pub rtol: f64,
+    /// Absolute tolerance for every state, in its SI unit (C, kg·m/s, m, J). `None`: `rtol`
+    /// times one unit, so the relative tolerance governs wherever a state is not tiny.
+    pub atol: Option<f64>,
+    /// Jacobian source (CVODE).
+    pub jacobian: Jacobian,
+    /// Spacing of the output grid, s.
+    pub output_step: f64,
+    /// Most internal steps per segment piece (between restarts).
+    pub max_steps: Option<u64>,
+    /// Time tolerance of the located saturation-edge events, s.
+    pub event_time_tol: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions {
+            solver: if cfg!(feature = "sundials") {
+                SolverKind::Cvode
+            } else {
+                SolverKind::Rk45
+            },
+            rtol: 1e-8,
+            atol: None,
+            jacobian: Jacobian::Analytic,
+            output_step: 0.1,
+            max_steps: None,
+            event_time_tol: 1e-12,
+        }
+    }
+}
+
+impl SimOptions {
+    /// Check every option.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.rtol.is_finite() && self.rtol > 0.0 && self.rtol < 1.0) {
+            return Err(Error::invalid("rtol", self.rtol, "must lie in (0, 1)"));
+        }
+        if let Some(a) = self.atol
+            && !(a.is_finite() && a > 0.0)
+        {
+            return Err(Error::invalid("atol", a, "must be finite and > 0"));
+        }
+        if !(self.output_step.is_finite() && self.output_step > 0.0) {
+            return Err(Error::invalid(
+                "output step",
+                self.output_step,
+                "must be finite and > 0",
+            ));
+        }
+        if self.max_steps == Some(0) {
+            return Err(Error::invalid("max steps", 0, "must be at least 1"));
+        }
+        if !(self.event_time_tol.is_finite() && self.event_time_tol > 0.0) {
+            return Err(Error::invalid(
+                "event time tolerance",
+                self.event_time_tol,
+                "must be finite and > 0",
+            ));
+        }
+        if !self.solver.available() {
+            return Err(Error::Unsupported(format!(
+                "solver '{}' is not in this build (built without the `sundials` feature); use --solver rk45",
+                self.solver
+            )));
+        }
+        Ok(())
+    }
+
+    /// The tolerances handed to the backend.
+    pub fn tolerances(&self) -> Tolerances {
+        Tolerances {
+            rtol: self.rtol,
+            atol: AbsTol::Scalar(self.atol.unwrap_or(self.rtol)),
+        }
+    }
+}
+
+/// What a trajectory sample is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SampleKind {
+    /// A point of the regular output grid.
+    Grid,
+    /// A segment boundary (recorded twice, with the modes of either side).
+    Boundary,
+    /// A located event.
+    Event,
+    /// Where the solver stopped after a failure.
+    Failure,
+}
+
+/// One row of the trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Sample {
+    /// What the row is.
+    pub kind: SampleKind,
+    /// The state vector (see [`crate::model`]).
+    pub state: [f64; N_STATES],
+    /// Every output at this point.
+    pub out: Outputs,
+}
+
+/// What an event is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum EventKind {
+    /// A breakpoint of the stick profile (the horizon's ends included).
+    Breakpoint,
+    /// θ crosses zero inside a profile interval.
+    ZeroCrossing,
+    /// ω_w enters the brake's saturation band |ω_w| < δ.
+    BandEntry,
+    /// ω_w leaves the saturation band.
+    BandExit,
+}
+
+impl std::fmt::Display for EventKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            EventKind::Breakpoint => "breakpoint",
+            EventKind::ZeroCrossing => "zero-crossing",
+            EventKind::BandEntry => "band-entry",
+            EventKind::BandExit => "band-exit",
+        })
+    }
+}
+
+/// An entry of the event log.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EventRecord {
+    /// What happened.
+    pub kind: EventKind,
+    /// When, s.
+    pub t: f64,
+    /// For band events, the edge crossed: `+1` for ω_w = +δ, `−1` for ω_w = −δ.
+    pub edge: i8,
+    /// The state there.
+    pub state: [f64; N_STATES],
+    /// Vehicle speed there, m/s.
+    pub speed: f64,
+    /// Stick angle there, degrees.
+    pub stick_angle: f64,
+}
+
+/// A completed (or, inside [`SimError`], partial) simulation.
+#[derive(Debug, Clone, Serialize)]
+pub struct Simulation {
+    /// Scenario name.
+    pub scenario: String,
+    /// Backend.
+    pub solver: SolverKind,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance used.
+    pub atol: f64,
+    /// Output grid, breakpoints (twice each) and events, in time order.
+    pub samples: Vec<Sample>,
+    /// Breakpoints, zero crossings and band events, in time order.
+    pub events: Vec<EventRecord>,
+    /// Solver counters summed over every restart.
+    pub stats: Stats,
+    /// Highest speed seen at any step end or sample, with its time: `(t, v)`.
+    pub top_speed: (f64, f64),
+    /// Highest motor current (drawing) seen at any step end or sample: `(t, i)`.
+    pub peak_motor_current: (f64, f64),
+    /// Highest charging current −i seen at any step end or sample: `(t, −i)`.
+    pub peak_charging_current: (f64, f64),
+}
+
+impl Simulation {
+    fn new(scenario: &Scenario, options: &SimOptions) -> Self {
+        Simulation {
+            scenario: scenario.name.clone(),
+            solver: options.solver,
+            rtol: options.rtol,
+            atol: options.atol.unwrap_or(options.rtol),
+            samples: Vec::new(),
+            events: Vec::new(),
+            stats: Stats::default(),
+            top_speed: (0.0, f64::NEG_INFINITY),
+            peak_motor_current: (0.0, f64::NEG_INFINITY),
+            peak_charging_current: (0.0, f64::NEG_INFINITY),
+        }
+    }
+
+    /// The last sample.
+    pub fn last(&self) -> Option<&Sample> {
+        self.samples.last()
+    }
+
+    /// Samples on the regular grid and at boundaries: the rows every run of a scenario shares
+    /// at identical times, whatever the solver and tolerance.
+    pub fn shared_rows(&self) -> impl Iterator<Item = &Sample> {
+        self.samples
+            .iter()
+            .filter(|s| matches!(s.kind, SampleKind::Grid | SampleKind::Boundary))
+    }
+
+    fn observe(&mut self, out: &Outputs) {
+        if out.speed > self.top_speed.1 {
+            self.top_speed = (out.t, out.speed);
+        }
+        if out.motor_current > self.peak_motor_current.1 {
+            self.peak_motor_current = (out.t, out.motor_current);
+        }
+        if -out.motor_current > self.peak_charging_current.1 {
+            self.peak_charging_current = (out.t, -out.motor_current);
+        }
+    }
+}
+
+/// A failed simulation: why, and what was computed before it failed.
+#[derive(Debug, thiserror::Error)]
+#[error("{error}")]
+pub struct SimError {
+    /// The cause.
+    pub error: Error,
+    /// The trajectory up to the failure (`None` when the input was rejected up front).
+    pub partial: Option<Box<Simulation>>,
+}
+
+impl From<Error> for SimError {
+    fn from(error: Error) -> Self {
+        SimError {
+            error,
+            partial: None,
+        }
+    }
+}
+
+/// Run a scenario.
+///
+/// ```
+/// use evsim::{scenario::Scenario, sim::{simulate, SimOptions, SolverKind}};
+/// let options = SimOptions { solver: SolverKind::Rk45, rtol: 1e-6, ..SimOptions::default() };
+/// let run = simulate(&Scenario::seed(), &options)?;
+/// assert!((run.top_speed.1 - 10.5).abs() < 0.1);
+/// # Ok::<(), evsim::sim::SimError>(())
+/// ```
+pub fn simulate(
+    scenario: &Scenario,
+    options: &SimOptions,
+) -> std::result::Result<Simulation, SimError> {
+    scenario.validate()?;
+    options.validate()?;
+    let profile = scenario.drive_profile()?;
+    let (t0, t_end) = scenario.horizon()?;
+    let segments = profile.segments(t_end);
+    let mut model = EvModel::new(scenario.params.clone(), scenario.variants, &profile)?;
+    model.set_segment(&segments[0]);
+    let y0 = model.initial_state();
+    let step = StepControl {
+        max_steps: options.max_steps,
+        ..StepControl::default()
+    };
+    let mut sim = Simulation::new(scenario, options);
+    let tolerances = options.tolerances();
+    match options.solver {
+        SolverKind::Rk45 => {
+            let config = Rk45Config {
+                tolerances,
+                step,
+                ..Rk45Config::default()
+            };
+            let mut integ = Rk45::new(model, t0, &y0, &config).map_err(Error::from)?;
+            finish(
+                drive(&mut integ, &segments, options, &mut sim),
+                &mut integ,
+                sim,
+            )
+        }
+        #[cfg(feature = "sundials")]
+        SolverKind::Cvode => {
+            use crate::cvode::{Cvode, CvodeConfig, JacobianSource};
+            let jacobian = match options.jacobian {
+                Jacobian::Analytic => JacobianSource::Analytic,
+                Jacobian::DifferenceQuotient => JacobianSource::DifferenceQuotient,
+            };
+            let config = CvodeConfig {
+                tolerances,
+                step,
+                jacobian,
+                ..CvodeConfig::default()
+            };
+            let mut integ = Cvode::new(model, t0, &y0, &config).map_err(Error::from)?;
+            finish(
+                drive(&mut integ, &segments, options, &mut sim),
+                &mut integ,
+                sim,
+            )
+        }
+        #[cfg(not(feature = "sundials"))]
+        SolverKind::Cvode => unreachable!("rejected by SimOptions::validate"),
+    }
+}
+
+fn finish<I: Integrator<Problem = EvModel>>(
+    result: std::result::Result<(), SolverError>,
+    integ: &mut I,
+    mut sim: Simulation,
+) -> std::result::Result<Simulation, SimError> {
+    match result {
+        Ok(()) => Ok(sim),
+        Err(error) => {
+            sim.stats.accumulate(&integ.stats());
+            let mut state = [0.0; N_STATES];
+            state.copy_from_slice(integ.y());
+            let out = integ.problem().outputs(integ.t(), &state);
+            sim.samples.push(Sample {
+                kind: SampleKind::Failure,
+                state,
+                out,
+            });
+            Err(SimError {
+                error: Error::Solver(error),
+                partial: Some(Box::new(sim)),
+            })
+        }
+    }
+}
+
+/// The regular output grid `t0 + k·dt`, computed by multiplication so every run of a
+/// scenario has identical grid times.
+struct Grid {
+    t0: f64,
+    dt: f64,
+    next: u64,
+}
+
+impl Grid {
+    fn time(&self) -> f64 {
+        self.t0 + self.dt * self.next as f64
+    }
+
+    /// Near a boundary or event, which gets its own sample.
+    fn near(&self, a: f64, b: f64) -> bool {
+        (a - b).abs() <= 1e-9 * self.dt
+    }
+}
+
+/// Recorder of samples and events during a run.
+struct Run<'a> {
+    sim: &'a mut Simulation,
+    grid: Grid,
+    y: [f64; N_STATES],
+}
+
+impl Run<'_> {
+    fn sample<I: Integrator<Problem = EvModel>>(
+        &mut self,
+        integ: &I,
+        kind: SampleKind,
+        t: f64,
+        state: &[f64],
+    ) {
+        let mut s = [0.0; N_STATES];
+        s.copy_from_slice(state);
+        let out = integ.problem().outputs(t, &s);
+        self.sim.observe(&out);
+        self.sim.samples.push(Sample {
+            kind,
+            state: s,
+            out,
+        });
+    }
+
+    fn event<I: Integrator<Problem = EvModel>>(
+        &mut self,
+        integ: &I,
+        kind: EventKind,
+        edge: i8,
+        t: f64,
+        state: &[f64],
+    ) {
+        let mut s = [0.0; N_STATES];
+        s.copy_from_slice(state);
+        let out = integ.problem().outputs(t, &s);
+        self.sim.events.push(EventRecord {
+            kind,
+            t,
+            edge,
+            state: s,
+            speed: out.speed,
+            stick_angle: out.stick_angle,
+        });
+    }
+
+    /// Grid samples in `(last, t_hi]`, skipping those that coincide with `avoid` times.
+    fn grid_until<I: Integrator<Problem = EvModel>>(
+        &mut self,
+        integ: &mut I,
+        t_hi: f64,
+        avoid: [f64; 3],
+    ) -> std::result::Result<(), SolverError> {
+        let mut buf = [0.0; N_STATES];
+        loop {
+            let g = self.grid.time();
+            if g > t_hi {
+                return Ok(());
+            }
+            self.grid.next += 1;
+            if avoid.iter().any(|&a| self.grid.near(g, a)) {
+                continue;
+            }
+            if g == integ.t() {
+                buf.copy_from_slice(integ.y());
+            } else {
+                integ.dense(g, 0, &mut buf)?;
+            }
+            self.sample(integ, SampleKind::Grid, g, &buf);
+        }
+    }
+}
+
+fn drive<I: Integrator<Problem = EvModel>>(
+    integ: &mut I,
+    segments: &[Segment],
+    options: &SimOptions,
+    sim: &mut Simulation,
+) -> std::result::Result<(), SolverError> {
+    let t_start = segments[0].t0;
+    let mut run = Run {
+        sim,
+        grid: Grid {
+            t0: t_start,
+            dt: options.output_step,
+            next: 0,
+        },
+        y: [0.0; N_STATES],
+    };
+    run.y.copy_from_slice(integ.y());
+    let mut locator = EventLocator::new(
+        vec![Direction::Either; 2],
+        EventOptions {
+            time_tol: options.event_time_tol,
+            interior_checks: 0,
+        },
+    );
+    let max_steps = options.max_steps.unwrap_or(u64::MAX);
+    let mut buf = [0.0; N_STATES];
+    for (k, seg) in segments.iter().enumerate() {
+        integ.problem_mut().set_segment(seg);
+        if k > 0 {
+            run.sim.stats.accumulate(&integ.stats());
+            integ.reinit(seg.t0, &run.y)?;
+            run.sim.stats.restarts += 1;
+        }
+        integ.set_stop_time(seg.t1)?;
+        let y = run.y;
+        let kind = if seg.starts_at == Boundary::ZeroCrossing {
+            EventKind::ZeroCrossing
+        } else {
+            EventKind::Breakpoint
+        };
+        run.event(integ, kind, 0, seg.t0, &y);
+        run.sample(integ, SampleKind::Boundary, seg.t0, &y);
+        run.grid_until(integ, seg.t0, [seg.t0, seg.t1, seg.t0])?;
+        let brakes = integ.problem().mode().brakes_applied;
+        if brakes {
+            locator.start(integ)?;
+        }
+        let mut last_event = seg.t0;
+        let mut steps = 0u64;
+        loop {
+            if steps == max_steps {
+                return Err(SolverError::TooManySteps {
+                    t: integ.t(),
+                    tout: seg.t1,
+                    max_steps,
+                });
+            }
+            steps += 1;
+            let outcome = integ.step()?;
+            if brakes && let Some(events) = locator.next_event(integ)? {
+                let te = events[0].t;
+                run.grid_until(integ, te, [seg.t0, seg.t1, te])?;
+                if te == integ.t() {
+                    buf.copy_from_slice(integ.y());
+                } else {
+                    integ.dense(te, 0, &mut buf)?;
+                }
+                for e in &events {
+                    record_band_event(&mut run, integ, e, &buf);
+                }
+                run.sample(integ, SampleKind::Event, te, &buf);
+                last_event = te;
+                if te < seg.t1 {
+                    // The brake's derivative jumps at the edge: restart there, with fresh
+                    // step-size and order history.
+                    run.sim.stats.accumulate(&integ.stats());
+                    integ.reinit(te, &buf)?;
+                    integ.set_stop_time(seg.t1)?;
+                    locator.start(integ)?;
+                    run.sim.stats.restarts += 1;
+                    steps = 0;
+                    continue;
+                }
+            }
+            let t = integ.t();
+            run.grid_until(integ, t, [seg.t0, seg.t1, last_event])?;
+            let out = integ.problem().outputs(t, integ.y());
+            run.sim.observe(&out);
+            if outcome == StepOutcome::StopTime {
+                break;
+            }
+        }
+        run.y.copy_from_slice(integ.y());
+        let y = run.y;
+        run.sample(integ, SampleKind::Boundary, seg.t1, &y);
+    }
+    let last = segments[segments.len() - 1];
+    let y = run.y;
+    run.event(integ, EventKind::Breakpoint, 0, last.t1, &y);
+    run.sim.stats.accumulate(&integ.stats());
+    run.sim.stats.root_evals += locator.evals();
+    Ok(())
+}
+
+fn record_band_event<I: Integrator<Problem = EvModel>>(
+    run: &mut Run<'_>,
+    integ: &I,
+    e: &Event,
+    state: &[f64],
+) {
+    // Root 0 is ω_w − δ (the upper edge), root 1 is ω_w + δ (the lower edge).
+    let (edge, entering) = match (e.index, e.direction) {
+        (0, Direction::Decreasing) => (1, true),
+        (0, _) => (1, false),
+        (_, Direction::Increasing) => (-1, true),
+        (_, _) => (-1, false),
+    };
+    let kind = if entering {
+        EventKind::BandEntry
+    } else {
+        EventKind::BandExit
+    };
+    run.event(integ, kind, edge, e.t, state);
+}
