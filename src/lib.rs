@@ -15,8 +15,9 @@
 //! - [`model`]: the EV's equations, parameters, stick profile and outputs — an
 //!   [`ode::OdeSystem`] that knows nothing about backends;
 //! - [`sim`]: the hybrid simulation (segments with frozen modes, brake-band events,
-//!   restarts) over either backend;
-//! - [`scenario`]: built-in and TOML scenarios.
+//!   restarts) over either backend; [`study`]: work-precision and δ studies;
+//! - [`scenario`]: built-in and TOML scenarios; [`report`] and [`plot`]: CSV, JSON, text
+//!   and SVG output.
 //!
 //! ## A high-accuracy run
 //!
@@ -48,9 +49,17 @@ pub mod cvode;
 pub mod error;
 pub mod model;
 pub mod ode;
+pub mod plot;
 pub mod reference;
+pub mod report;
 pub mod rk45;
 pub mod scenario;
 pub mod sim;
+pub mod study;
 
 pub use error::{Error, Result};
+
+/// The README's examples, compiled and run as doctests.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+pub struct ReadmeDoctests;

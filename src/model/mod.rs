@@ -86,7 +86,7 @@ impl Mode {
 }
 
 /// Every output of MODEL.md's table at one instant.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Outputs {
     /// Time, s.
     pub t: f64,
@@ -267,7 +267,7 @@ impl EvModel {
             battery_charge: q_batt,
             battery_voltage: q_batt / self.cb,
             driving_voltage: pt.e1,
-            battery_current: -f1,
+            battery_current: 0.0 - f1, // 0 − f1, not −f1: no "-0" at rest
             charging: f1 < 0.0,
             battery_power: pt.e1 * f1,
             speed: y[MOMENTUM] / p.mass,

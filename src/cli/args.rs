@@ -1,0 +1,270 @@
+//! Command-line arguments (clap derive) and their value checks.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand};
+
+use evsim::model::{BatteryVoltage, Cutoff};
+use evsim::sim::{Jacobian, SolverKind};
+
+/// Electric vehicle with CVT and regenerative braking, simulated from its bond-graph model.
+#[derive(Debug, Parser)]
+#[command(name = "evsim", version, about, propagate_version = true)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Simulate a drive: summary on stdout, and optionally CSV, SVG plots or JSON.
+    #[command(allow_negative_numbers = true)]
+    Simulate(SimulateArgs),
+    /// Work-precision study: error against cost over a range of tolerances, per solver.
+    ///
+    /// The error of a run is the largest, over the output grid and the segment boundaries, of
+    /// |value - reference| / max|reference| for the net charge drawn, the speed and the
+    /// distance. The reference is computed once at a far tighter tolerance (--reference-rtol),
+    /// by default with the other backend; the output says which.
+    #[command(allow_negative_numbers = true)]
+    Study(StudyArgs),
+    /// The event log: breakpoints, zero crossings of the stick, brake-band entries and exits.
+    #[command(allow_negative_numbers = true)]
+    Events(EventsArgs),
+    /// Run several scenarios and compare them side by side (table and one SVG figure).
+    #[command(allow_negative_numbers = true)]
+    Compare(CompareArgs),
+    /// How the brake model's saturation width δ changes results and solver cost.
+    #[command(allow_negative_numbers = true)]
+    DeltaStudy(DeltaStudyArgs),
+    /// The built-in scenarios.
+    #[command(subcommand)]
+    Scenario(ScenarioCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ScenarioCommand {
+    /// List the built-in scenarios.
+    List,
+    /// Print a scenario as a TOML file that --scenario FILE accepts back.
+    Show {
+        /// Built-in name or TOML file.
+        #[arg(default_value = "seed")]
+        name: String,
+    },
+}
+
+/// Which drive, and changes to it.
+#[derive(Debug, Clone, Args)]
+pub struct ScenarioArgs {
+    /// Built-in scenario (seed, full-stop) or a TOML scenario file.
+    #[arg(long, default_value = "seed", value_name = "NAME|FILE")]
+    pub scenario: String,
+    /// Override the brake model's saturation width δ, rad/s (> 0).
+    #[arg(long, value_parser = positive, value_name = "D")]
+    pub delta: Option<f64>,
+    /// Override the battery-voltage variant.
+    #[arg(long, value_enum)]
+    pub battery_voltage: Option<BatteryVoltage>,
+    /// Override the battery-cutoff variant.
+    #[arg(long, value_enum)]
+    pub cutoff: Option<Cutoff>,
+    /// Play the stick profile this many times back to back (>= 1).
+    #[arg(long, value_parser = cycles, value_name = "N")]
+    pub cycles: Option<u32>,
+}
+
+/// How to integrate.
+#[derive(Debug, Clone, Args)]
+pub struct SolverArgs {
+    /// Backend.
+    #[arg(long, value_enum, default_value_t = default_solver())]
+    pub solver: SolverKind,
+    /// Relative tolerance, in (0, 1).
+    #[arg(long, value_parser = unit_interval, default_value_t = 1e-8, value_name = "R")]
+    pub rtol: f64,
+    /// Absolute tolerance of every state in its SI unit (default: rtol x 1 unit).
+    #[arg(long, value_parser = positive, value_name = "A")]
+    pub atol: Option<f64>,
+    /// CVODE's Jacobian: the model's analytic one or difference quotients.
+    #[arg(long, value_enum)]
+    pub jacobian: Option<Jacobian>,
+    /// Output grid spacing, s.
+    #[arg(long, value_parser = positive, default_value_t = 0.1, value_name = "DT")]
+    pub output_step: f64,
+    /// Most internal steps between restarts (default: no limit).
+    #[arg(long, value_parser = at_least_one, value_name = "N")]
+    pub max_steps: Option<u64>,
+}
+
+pub fn default_solver() -> SolverKind {
+    if SolverKind::Cvode.available() {
+        SolverKind::Cvode
+    } else {
+        SolverKind::Rk45
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    #[command(flatten)]
+    pub solver: SolverArgs,
+    /// Write the trajectory (one row per sample, every output, units in the header).
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Draw the case study's figures into one SVG file.
+    #[arg(long, value_name = "FILE.svg")]
+    pub plot: Option<PathBuf>,
+    /// Print one JSON object instead of the summary.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct StudyArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Solvers to study, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = default_solvers())]
+    pub solvers: Vec<SolverKind>,
+    /// Loosest relative tolerance.
+    #[arg(long, value_parser = unit_interval, default_value_t = 1e-3, value_name = "R")]
+    pub rtol_from: f64,
+    /// Tightest relative tolerance.
+    #[arg(long, value_parser = unit_interval, default_value_t = 1e-10, value_name = "R")]
+    pub rtol_to: f64,
+    /// Tolerances per decade.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=20), value_name = "K")]
+    pub per_decade: u32,
+    /// Timed runs per point; the median time is reported.
+    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000), value_name = "N")]
+    pub repeats: u32,
+    /// Backend of the reference run (default: the other one).
+    #[arg(long, value_enum)]
+    pub reference_solver: Option<SolverKind>,
+    /// Tolerance of the reference run.
+    #[arg(long, value_parser = unit_interval, default_value_t = 1e-13, value_name = "R")]
+    pub reference_rtol: f64,
+    /// CVODE's Jacobian.
+    #[arg(long, value_enum, default_value_t = Jacobian::Analytic)]
+    pub jacobian: Jacobian,
+    /// Output grid spacing, s.
+    #[arg(long, value_parser = positive, default_value_t = 0.1, value_name = "DT")]
+    pub output_step: f64,
+    /// Write the points as CSV.
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Draw the work-precision diagram (error against time, log-log) as SVG.
+    #[arg(long, value_name = "FILE.svg")]
+    pub plot: Option<PathBuf>,
+    /// Print the study as JSON instead of the table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn default_solvers() -> Vec<SolverKind> {
+    [SolverKind::Cvode, SolverKind::Rk45]
+        .into_iter()
+        .filter(|s| s.available())
+        .collect()
+}
+
+#[derive(Debug, Args)]
+pub struct EventsArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    #[command(flatten)]
+    pub solver: SolverArgs,
+    /// Print the events as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct CompareArgs {
+    /// Scenarios to compare: built-in names or TOML files (two or more).
+    #[arg(long = "scenario", value_name = "NAME|FILE", num_args = 1.., required = true)]
+    pub scenarios: Vec<String>,
+    #[command(flatten)]
+    pub solver: SolverArgs,
+    /// Draw all runs overlaid into one SVG figure.
+    #[arg(long, value_name = "FILE.svg")]
+    pub plot: Option<PathBuf>,
+    /// Print the comparison as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct DeltaStudyArgs {
+    #[command(flatten)]
+    pub scenario: ScenarioArgs,
+    /// Saturation widths δ to run, comma-separated, rad/s.
+    #[arg(long, value_delimiter = ',', value_parser = positive, default_values_t = [1e-1, 1e-2, 1e-3, 1e-4, 1e-5])]
+    pub deltas: Vec<f64>,
+    /// Solvers, comma-separated.
+    #[arg(long, value_enum, value_delimiter = ',', default_values_t = default_solvers())]
+    pub solvers: Vec<SolverKind>,
+    /// Relative tolerance.
+    #[arg(long, value_parser = unit_interval, default_value_t = 1e-8, value_name = "R")]
+    pub rtol: f64,
+    /// Draw solver cost against δ (log-log) as SVG.
+    #[arg(long, value_name = "FILE.svg")]
+    pub plot: Option<PathBuf>,
+    /// Print as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+fn number(s: &str) -> Result<f64, String> {
+    let v: f64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a number"))?;
+    if !v.is_finite() {
+        return Err(format!("{s} is not a finite number"));
+    }
+    Ok(v)
+}
+
+fn unit_interval(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if v > 0.0 && v < 1.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} must lie strictly between 0 and 1"))
+    }
+}
+
+fn positive(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if v > 0.0 {
+        Ok(v)
+    } else {
+        Err(format!("{v} must be > 0"))
+    }
+}
+
+fn cycles(s: &str) -> Result<u32, String> {
+    let v: i64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a whole number"))?;
+    u32::try_from(v)
+        .ok()
+        .filter(|c| *c >= 1)
+        .ok_or_else(|| format!("{v} must be a whole number >= 1"))
+}
+
+fn at_least_one(s: &str) -> Result<u64, String> {
+    let v: i64 = s
+        .trim()
+        .parse()
+        .map_err(|_| format!("'{s}' is not a whole number"))?;
+    u64::try_from(v)
+        .ok()
+        .filter(|c| *c >= 1)
+        .ok_or_else(|| format!("{v} must be a whole number >= 1"))
+}

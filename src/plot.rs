@@ -1,0 +1,205 @@
+//! SVG figures with `plotters`: the case study's time histories (one or several runs overlaid)
+//! and work-precision diagrams. No external program is involved; SVG text needs no fonts.
+
+use std::path::Path;
+
+use plotters::coord::Shift;
+use plotters::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::model::Outputs;
+use crate::sim::Simulation;
+
+const PALETTE: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+];
+
+type Panel = (&'static str, &'static str, fn(&Outputs) -> f64);
+
+/// The case study's figures: stick angle, CVT ratio, speed, distance, battery charge and
+/// voltage, currents, torques.
+const PANELS: [Panel; 9] = [
+    ("stick angle", "deg", |o| o.stick_angle),
+    ("CVT ratio m", "-", |o| o.gear_ratio),
+    ("speed", "m/s", |o| o.speed),
+    ("distance", "m", |o| o.distance),
+    ("battery charge q_batt", "C", |o| o.battery_charge),
+    ("battery voltage", "V", |o| o.battery_voltage),
+    ("motor current i", "A", |o| o.motor_current),
+    ("torque on the wheels e7", "N*m", |o| o.wheel_torque),
+    ("brake torque", "N*m", |o| o.brake_torque),
+];
+
+fn plot_error<E: std::error::Error + Send + Sync>(
+    path: &Path,
+    err: DrawingAreaErrorKind<E>,
+) -> Error {
+    Error::Io {
+        path: path.into(),
+        source: std::io::Error::other(err.to_string()),
+    }
+}
+
+/// Range with a margin, never empty.
+fn padded(lo: f64, hi: f64) -> (f64, f64) {
+    if !(lo.is_finite() && hi.is_finite()) {
+        return (0.0, 1.0);
+    }
+    let span = hi - lo;
+    let pad = if span > 0.0 {
+        0.05 * span
+    } else {
+        0.5 * lo.abs().max(1.0)
+    };
+    (lo - pad, hi + pad)
+}
+
+/// Time histories of one or more runs, a panel per output, runs overlaid with a legend.
+pub fn time_histories(path: &Path, title: &str, runs: &[(&str, &Simulation)]) -> Result<()> {
+    let root = SVGBackend::new(path, (1500, 1150)).into_drawing_area();
+    draw_histories(&root, title, runs).map_err(|e| plot_error(path, e))?;
+    root.present().map_err(|e| plot_error(path, e))
+}
+
+fn draw_histories<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    runs: &[(&str, &Simulation)],
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 22))?;
+    let t_max = runs
+        .iter()
+        .filter_map(|(_, s)| s.last())
+        .map(|s| s.out.t)
+        .fold(0.0, f64::max);
+    let t0 = runs
+        .iter()
+        .filter_map(|(_, s)| s.samples.first())
+        .map(|s| s.out.t)
+        .fold(t_max, f64::min);
+    for (area, (name, unit, get)) in root.split_evenly((3, 3)).iter().zip(PANELS) {
+        let values = runs
+            .iter()
+            .flat_map(|(_, s)| s.samples.iter().map(|x| get(&x.out)));
+        let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(v), b.max(v))
+        });
+        let (lo, hi) = padded(lo, hi);
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{name} [{unit}]"), ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(28)
+            .y_label_area_size(62)
+            .build_cartesian_2d(t0..t_max.max(t0 + 1e-9), lo..hi)?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .light_line_style(WHITE.mix(0.0))
+            .draw()?;
+        for (k, (label, sim)) in runs.iter().enumerate() {
+            let color = PALETTE[k % PALETTE.len()];
+            let series = chart.draw_series(LineSeries::new(
+                sim.samples.iter().map(|s| (s.out.t, get(&s.out))),
+                ShapeStyle::from(&color).stroke_width(2),
+            ))?;
+            if runs.len() > 1 {
+                series
+                    .label(*label)
+                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+            }
+        }
+        if runs.len() > 1 {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK.mix(0.3))
+                .label_font(("sans-serif", 13))
+                .draw()?;
+        }
+    }
+    Ok(())
+}
+
+/// One line of a log-log diagram: a label and its `(x, y)` points.
+pub type Series = (String, Vec<(f64, f64)>);
+
+/// A log-log diagram with one line (and markers) per series.
+pub fn log_log(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[Series],
+) -> Result<()> {
+    let root = SVGBackend::new(path, (900, 650)).into_drawing_area();
+    draw_log_log(&root, title, x_desc, y_desc, series).map_err(|e| plot_error(path, e))?;
+    root.present().map_err(|e| plot_error(path, e))
+}
+
+fn draw_log_log<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[Series],
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let positive = series
+        .iter()
+        .flat_map(|(_, p)| p.iter())
+        .filter(|(x, y)| *x > 0.0 && *y > 0.0);
+    let (mut xl, mut xh, mut yl, mut yh) = (f64::INFINITY, 0.0f64, f64::INFINITY, 0.0f64);
+    for &(x, y) in positive {
+        xl = xl.min(x);
+        xh = xh.max(x);
+        yl = yl.min(y);
+        yh = yh.max(y);
+    }
+    if !(xl.is_finite() && yl.is_finite()) {
+        (xl, xh, yl, yh) = (1e-6, 1.0, 1e-12, 1.0);
+    }
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 20))
+        .margin(12)
+        .x_label_area_size(40)
+        .y_label_area_size(70)
+        .build_cartesian_2d(
+            (xl / 1.5..xh * 1.5).log_scale(),
+            (yl / 3.0..yh * 3.0).log_scale(),
+        )?;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(&|v| format!("{v:.0e}"))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .draw()?;
+    for (k, (label, points)) in series.iter().enumerate() {
+        let color = PALETTE[k % PALETTE.len()];
+        let pts: Vec<(f64, f64)> = points
+            .iter()
+            .copied()
+            .filter(|(x, y)| *x > 0.0 && *y > 0.0)
+            .collect();
+        chart
+            .draw_series(LineSeries::new(
+                pts.iter().copied(),
+                ShapeStyle::from(&color).stroke_width(2),
+            ))?
+            .label(label.as_str())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+        chart.draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK.mix(0.3))
+        .draw()?;
+    Ok(())
+}

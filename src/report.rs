@@ -1,0 +1,325 @@
+//! What a simulation looks like to a reader: CSV rows with units, the JSON summary, the
+//! human summary, the event table.
+
+use std::fmt::Write as _;
+use std::io::Write;
+
+use serde::Serialize;
+
+use crate::model::Outputs;
+use crate::ode::Stats;
+use crate::scenario::Scenario;
+use crate::sim::{EventKind, SampleKind, Simulation};
+
+/// CSV columns: header (with units) and how to read each from a sample.
+const COLUMNS: [(&str, fn(&Outputs) -> f64); 25] = [
+    ("t [s]", |o| o.t),
+    ("stick_angle [deg]", |o| o.stick_angle),
+    ("gear_ratio [-]", |o| o.gear_ratio),
+    ("q1 [C]", |o| o.q1),
+    ("battery_charge [C]", |o| o.battery_charge),
+    ("battery_voltage [V]", |o| o.battery_voltage),
+    ("driving_voltage [V]", |o| o.driving_voltage),
+    ("battery_current [A]", |o| o.battery_current),
+    ("battery_power [W]", |o| o.battery_power),
+    ("speed [m/s]", |o| o.speed),
+    ("distance [m]", |o| o.distance),
+    ("motor_speed [rad/s]", |o| o.motor_speed),
+    ("wheel_speed [rad/s]", |o| o.wheel_speed),
+    ("motor_current [A]", |o| o.motor_current),
+    ("motor_torque [N*m]", |o| o.motor_torque),
+    ("wheel_torque [N*m]", |o| o.wheel_torque),
+    ("brake_torque [N*m]", |o| o.brake_torque),
+    ("net_charge_drawn [C]", |o| o.net_charge_drawn),
+    ("charge_drawn [C]", |o| o.charge_drawn),
+    ("charge_regenerated [C]", |o| o.charge_regenerated),
+    ("kinetic_energy [J]", |o| o.kinetic_energy),
+    ("energy_resistance [J]", |o| o.energy_resistance),
+    ("energy_friction [J]", |o| o.energy_friction),
+    ("energy_brake [J]", |o| o.energy_brake),
+    ("energy_battery [J]", |o| o.energy_battery),
+];
+
+/// Write the trajectory as CSV: one row per sample, every output, a header with units, and
+/// two last columns saying whether the battery is charging and what the row is.
+pub fn write_csv<W: Write>(sim: &Simulation, out: W) -> csv::Result<()> {
+    let mut w = csv::Writer::from_writer(out);
+    let mut header: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
+    header.extend(["charging [bool]", "row"]);
+    w.write_record(&header)?;
+    let mut row: Vec<String> = Vec::with_capacity(header.len());
+    for s in &sim.samples {
+        row.clear();
+        // `{}` prints the shortest representation that reads back to the same f64.
+        row.extend(COLUMNS.iter().map(|(_, get)| format!("{}", get(&s.out))));
+        row.push(if s.out.charging {
+            "1".into()
+        } else {
+            "0".into()
+        });
+        row.push(
+            match s.kind {
+                SampleKind::Grid => "grid",
+                SampleKind::Boundary => "boundary",
+                SampleKind::Event => "event",
+                SampleKind::Failure => "failure",
+            }
+            .into(),
+        );
+        w.write_record(&row)?;
+    }
+    w.flush()?;
+    Ok(())
+}
+
+/// The final state in the JSON summary.
+#[derive(Debug, Serialize)]
+pub struct FinalState {
+    /// Time, s.
+    pub t: f64,
+    /// q1, C.
+    pub q1: f64,
+    /// p11, kg·m/s.
+    pub p11: f64,
+    /// Battery charge, C.
+    pub q_batt: f64,
+    /// Speed, m/s.
+    pub v: f64,
+    /// Distance, m.
+    pub x: f64,
+}
+
+/// An event in the JSON summary.
+#[derive(Debug, Serialize)]
+pub struct EventSummary {
+    /// Kind.
+    pub kind: EventKind,
+    /// Time, s.
+    pub t: f64,
+    /// Band edge for band events (+1: +δ, −1: −δ).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub edge: Option<i8>,
+}
+
+/// The machine-readable summary of one run (`evsim simulate --json`).
+#[derive(Debug, Serialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Backend.
+    pub solver: String,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance.
+    pub atol: f64,
+    /// `"ok"`, or `"failed"` with `error`.
+    pub status: &'static str,
+    /// The failure, when there was one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// State at the end (or where the solver stopped).
+    #[serde(rename = "final")]
+    pub final_state: FinalState,
+    /// Top speed, m/s.
+    pub v_max: f64,
+    /// When it was reached, s.
+    pub t_v_max: f64,
+    /// ∫ max(i, 0) dt, C.
+    #[serde(rename = "charge_drawn_C")]
+    pub charge_drawn: f64,
+    /// ∫ max(−i, 0) dt, C.
+    #[serde(rename = "charge_regenerated_C")]
+    pub charge_regenerated: f64,
+    /// Net charge drawn, q1 − q10, C.
+    #[serde(rename = "net_charge_drawn_C")]
+    pub net_charge_drawn: f64,
+    /// Energy delivered by the battery, J.
+    #[serde(rename = "energy_battery_J")]
+    pub energy_battery: f64,
+    /// Peak motor current drawn, A.
+    #[serde(rename = "peak_motor_current_A")]
+    pub peak_motor_current: f64,
+    /// Peak charging current, A.
+    #[serde(rename = "peak_charging_current_A")]
+    pub peak_charging_current: f64,
+    /// Event log.
+    pub events: Vec<EventSummary>,
+    /// Solver counters.
+    pub stats: Stats,
+}
+
+impl Summary {
+    /// Summarise a (possibly partial) run.
+    pub fn new(sim: &Simulation, error: Option<String>) -> Self {
+        // A run rejected before its first sample reports zeros.
+        let (o, state) = sim.last().map(|s| (s.out, s.state)).unwrap_or_default();
+        Summary {
+            scenario: sim.scenario.clone(),
+            solver: sim.solver.to_string(),
+            rtol: sim.rtol,
+            atol: sim.atol,
+            status: if error.is_some() { "failed" } else { "ok" },
+            error,
+            final_state: FinalState {
+                t: o.t,
+                q1: o.q1,
+                p11: state[crate::model::MOMENTUM],
+                q_batt: o.battery_charge,
+                v: o.speed,
+                x: o.distance,
+            },
+            v_max: sim.top_speed.1.max(0.0),
+            t_v_max: sim.top_speed.0,
+            charge_drawn: o.charge_drawn,
+            charge_regenerated: o.charge_regenerated,
+            net_charge_drawn: o.net_charge_drawn,
+            energy_battery: o.energy_battery,
+            peak_motor_current: sim.peak_motor_current.1.max(0.0),
+            peak_charging_current: sim.peak_charging_current.1.max(0.0),
+            events: sim
+                .events
+                .iter()
+                .map(|e| EventSummary {
+                    kind: e.kind,
+                    t: e.t,
+                    edge: (e.edge != 0).then_some(e.edge),
+                })
+                .collect(),
+            stats: sim.stats.clone(),
+        }
+    }
+}
+
+fn count(sim: &Simulation, kind: EventKind) -> usize {
+    sim.events.iter().filter(|e| e.kind == kind).count()
+}
+
+/// The human summary printed by `evsim simulate`.
+pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
+    let mut s = String::new();
+    let v = scenario.variants;
+    let _ = writeln!(
+        s,
+        "evsim: scenario '{}' (battery voltage {}, cutoff {}, delta {} rad/s, {} cycle{}), solver {}, rtol {:e}, atol {:e}",
+        sim.scenario,
+        v.battery_voltage,
+        v.cutoff,
+        scenario.params.delta,
+        scenario.cycles,
+        if scenario.cycles == 1 { "" } else { "s" },
+        sim.solver,
+        sim.rtol,
+        sim.atol
+    );
+    let Some(last) = sim.last() else {
+        let _ = writeln!(s, "  no samples");
+        return s;
+    };
+    let o = last.out;
+    let q0 = scenario.params.capacity_coulombs();
+    let row = |s: &mut String, k: &str, v: String| {
+        let _ = writeln!(s, "  {k:<22}{v}");
+    };
+    row(
+        &mut s,
+        "top speed",
+        format!("{:.4} m/s at t = {:.2} s", sim.top_speed.1, sim.top_speed.0),
+    );
+    row(
+        &mut s,
+        "final speed",
+        format!("{:.6} m/s at t = {} s", o.speed, o.t),
+    );
+    row(&mut s, "distance", format!("{:.3} m", o.distance));
+    row(&mut s, "charge drawn", format!("{:.3} C", o.charge_drawn));
+    row(
+        &mut s,
+        "charge regenerated",
+        format!("{:.3} C", o.charge_regenerated),
+    );
+    row(
+        &mut s,
+        "net charge drawn",
+        format!(
+            "{:.3} C ({:.2} W*h from the battery)",
+            o.net_charge_drawn,
+            o.energy_battery / 3600.0
+        ),
+    );
+    row(
+        &mut s,
+        "state of charge",
+        format!(
+            "{:.4} % (q_batt {:.1} C, {:.4} V)",
+            100.0 * o.battery_charge / q0,
+            o.battery_charge,
+            o.battery_voltage
+        ),
+    );
+    row(
+        &mut s,
+        "peak currents",
+        format!(
+            "{:.2} A drawn at t = {:.2} s, {:.2} A charging at t = {:.2} s",
+            sim.peak_motor_current.1,
+            sim.peak_motor_current.0,
+            sim.peak_charging_current.1,
+            sim.peak_charging_current.0
+        ),
+    );
+    row(
+        &mut s,
+        "events",
+        format!(
+            "{} breakpoints, {} zero crossings, {} band entries, {} band exits",
+            count(sim, EventKind::Breakpoint),
+            count(sim, EventKind::ZeroCrossing),
+            count(sim, EventKind::BandEntry),
+            count(sim, EventKind::BandExit)
+        ),
+    );
+    let st = &sim.stats;
+    row(
+        &mut s,
+        "solver",
+        format!(
+            "{} steps, {} RHS evals, {} Jacobian evals, {} error-test failures, {} restarts",
+            st.steps, st.rhs_evals, st.jac_evals, st.error_test_failures, st.restarts
+        ),
+    );
+    if !st.stiffness_detected_at.is_empty() {
+        row(
+            &mut s,
+            "stiffness",
+            format!("DOPRI5's test fired at t = {:?}", st.stiffness_detected_at),
+        );
+    }
+    s
+}
+
+/// The event log as a table (`evsim events`).
+pub fn event_table(sim: &Simulation) -> String {
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "{:<14} {:>20} {:>14} {:>12} {:>6}",
+        "kind", "t [s]", "speed [m/s]", "stick [deg]", "edge"
+    );
+    for e in &sim.events {
+        let edge = match e.edge {
+            1 => "+delta",
+            -1 => "-delta",
+            _ => "",
+        };
+        let _ = writeln!(
+            s,
+            "{:<14} {:>20.12} {:>14.6e} {:>12.4} {:>6}",
+            e.kind.to_string(),
+            e.t,
+            e.speed,
+            e.stick_angle,
+            edge
+        );
+    }
+    s
+}

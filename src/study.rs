@@ -1,0 +1,559 @@
+//! Work-precision studies: error against cost over a range of tolerances, per backend.
+//!
+//! **The error** of a run is the largest, over the rows every run shares (the output grid
+//! and the segment boundaries), of three relative errors against a reference run:
+//! net charge drawn `q1 − q10`, speed and distance, each divided by the largest magnitude
+//! that quantity reaches in the reference. It measures what a user reads, in the units in
+//! which they read it.
+//!
+//! **The reference** is computed once, at a far tighter tolerance (1e-13 by default), with
+//! the *other* backend where the build has both, so that neither backend is judged against
+//! itself.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+use crate::scenario::Scenario;
+use crate::sim::{Jacobian, SimOptions, Simulation, SolverKind, simulate};
+
+/// Options of a study.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StudyOptions {
+    /// Backends to study.
+    pub solvers: Vec<SolverKind>,
+    /// Loosest relative tolerance.
+    pub rtol_from: f64,
+    /// Tightest relative tolerance.
+    pub rtol_to: f64,
+    /// Tolerances per decade.
+    pub per_decade: u32,
+    /// Timed repetitions per point (the median is reported).
+    pub repeats: u32,
+    /// Backend of the reference run (`None`: the other backend, or the only one).
+    pub reference_solver: Option<SolverKind>,
+    /// Tolerance of the reference run.
+    pub reference_rtol: f64,
+    /// CVODE's Jacobian.
+    pub jacobian: Jacobian,
+    /// Output grid spacing, s (the rows the error is measured on).
+    pub output_step: f64,
+}
+
+impl Default for StudyOptions {
+    fn default() -> Self {
+        StudyOptions {
+            solvers: [SolverKind::Cvode, SolverKind::Rk45]
+                .into_iter()
+                .filter(|s| s.available())
+                .collect(),
+            rtol_from: 1e-3,
+            rtol_to: 1e-10,
+            per_decade: 1,
+            repeats: 3,
+            reference_solver: None,
+            reference_rtol: 1e-13,
+            jacobian: Jacobian::Analytic,
+            output_step: 0.1,
+        }
+    }
+}
+
+impl StudyOptions {
+    /// Check the options.
+    pub fn validate(&self) -> Result<()> {
+        if self.solvers.is_empty() {
+            return Err(Error::invalid(
+                "solvers",
+                "(none)",
+                "name at least one solver",
+            ));
+        }
+        for (name, v) in [
+            ("rtol-from", self.rtol_from),
+            ("rtol-to", self.rtol_to),
+            ("reference rtol", self.reference_rtol),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v < 1.0) {
+                return Err(Error::invalid(name, v, "must lie in (0, 1)"));
+            }
+        }
+        if self.rtol_to > self.rtol_from {
+            return Err(Error::invalid(
+                "rtol-to",
+                self.rtol_to,
+                format!("must not be looser than rtol-from = {}", self.rtol_from),
+            ));
+        }
+        if self.reference_rtol >= self.rtol_to {
+            return Err(Error::invalid(
+                "reference rtol",
+                self.reference_rtol,
+                format!(
+                    "must be tighter than the tightest tolerance studied ({})",
+                    self.rtol_to
+                ),
+            ));
+        }
+        if self.per_decade == 0 || self.per_decade > 20 {
+            return Err(Error::invalid(
+                "per-decade",
+                self.per_decade,
+                "must lie in 1..=20",
+            ));
+        }
+        if self.repeats == 0 || self.repeats > 1000 {
+            return Err(Error::invalid(
+                "repeats",
+                self.repeats,
+                "must lie in 1..=1000",
+            ));
+        }
+        Ok(())
+    }
+
+    /// The tolerances studied, loosest first: `per_decade` per decade, both ends included.
+    pub fn tolerances(&self) -> Vec<f64> {
+        let (a, b) = (self.rtol_from.log10(), self.rtol_to.log10());
+        let n = ((a - b) * f64::from(self.per_decade)).round().max(0.0) as u32;
+        (0..=n)
+            .map(|k| {
+                if n == 0 {
+                    self.rtol_from
+                } else {
+                    10f64.powf(a + (b - a) * f64::from(k) / f64::from(n))
+                }
+            })
+            .collect()
+    }
+
+    /// The reference backend.
+    pub fn reference(&self) -> SolverKind {
+        self.reference_solver.unwrap_or_else(|| {
+            let first = self.solvers[0];
+            if first.other().available() {
+                first.other()
+            } else {
+                first
+            }
+        })
+    }
+}
+
+/// One (solver, tolerance) point of a study.
+#[derive(Debug, Clone, Serialize)]
+pub struct StudyPoint {
+    /// Backend.
+    pub solver: SolverKind,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// The error (module docs): the largest of the three below.
+    pub error: f64,
+    /// Relative error of the net charge drawn.
+    pub error_charge: f64,
+    /// Relative error of the speed.
+    pub error_speed: f64,
+    /// Relative error of the distance.
+    pub error_distance: f64,
+    /// Internal steps.
+    pub steps: u64,
+    /// Right-hand-side evaluations (including CVODE's for difference quotients).
+    pub rhs_evals: u64,
+    /// Jacobian evaluations.
+    pub jac_evals: u64,
+    /// Median wall time over the repeats, s.
+    pub median_seconds: f64,
+    /// Why the run failed, if it did (its other fields are then NaN or zero).
+    pub failure: Option<String>,
+}
+
+/// A finished study.
+#[derive(Debug, Clone, Serialize)]
+pub struct Study {
+    /// Scenario name.
+    pub scenario: String,
+    /// Backend of the reference.
+    pub reference_solver: SolverKind,
+    /// Tolerance of the reference.
+    pub reference_rtol: f64,
+    /// Every point, solver by solver, loosest tolerance first.
+    pub points: Vec<StudyPoint>,
+}
+
+/// Relative errors (charge, speed, distance) of `run` against `reference` on their shared rows.
+pub fn errors_against(run: &Simulation, reference: &Simulation) -> Result<[f64; 3]> {
+    let rows: Vec<_> = run.shared_rows().collect();
+    let refs: Vec<_> = reference.shared_rows().collect();
+    if rows.len() != refs.len() {
+        return Err(Error::Unsupported(format!(
+            "runs have different output rows ({} vs {}); compare runs of one scenario and output step",
+            rows.len(),
+            refs.len()
+        )));
+    }
+    let get: [fn(&crate::model::Outputs) -> f64; 3] =
+        [|o| o.net_charge_drawn, |o| o.speed, |o| o.distance];
+    let mut out = [0.0; 3];
+    for (k, g) in get.iter().enumerate() {
+        let scale = refs
+            .iter()
+            .map(|s| g(&s.out).abs())
+            .fold(0.0, f64::max)
+            .max(f64::MIN_POSITIVE);
+        out[k] = rows
+            .iter()
+            .zip(&refs)
+            .map(|(a, b)| (g(&a.out) - g(&b.out)).abs() / scale)
+            .fold(0.0, f64::max);
+    }
+    Ok(out)
+}
+
+/// Run a study; `progress(done, total)` is called after each run.
+pub fn run_study(
+    scenario: &Scenario,
+    options: &StudyOptions,
+    mut progress: impl FnMut(u64, u64),
+) -> Result<Study> {
+    options.validate()?;
+    let reference_solver = options.reference();
+    let base = SimOptions {
+        jacobian: options.jacobian,
+        output_step: options.output_step,
+        ..SimOptions::default()
+    };
+    let reference = simulate(
+        scenario,
+        &SimOptions {
+            solver: reference_solver,
+            rtol: options.reference_rtol,
+            ..base.clone()
+        },
+    )
+    .map_err(|e| e.error)?;
+    let tolerances = options.tolerances();
+    let total = (options.solvers.len() * tolerances.len()) as u64 * u64::from(options.repeats);
+    let mut done = 0;
+    let mut points = Vec::new();
+    for &solver in &options.solvers {
+        for &rtol in &tolerances {
+            let sim_options = SimOptions {
+                solver,
+                rtol,
+                ..base.clone()
+            };
+            let mut times = Vec::with_capacity(options.repeats as usize);
+            let mut outcome = None;
+            for _ in 0..options.repeats {
+                let start = Instant::now();
+                let result = simulate(scenario, &sim_options);
+                times.push(start.elapsed().as_secs_f64());
+                done += 1;
+                progress(done, total);
+                outcome = Some(result);
+            }
+            times.sort_by(f64::total_cmp);
+            let median = times[times.len() / 2];
+            let point = match outcome.expect("repeats >= 1") {
+                Ok(run) => {
+                    let e = errors_against(&run, &reference)?;
+                    StudyPoint {
+                        solver,
+                        rtol,
+                        error: e.iter().copied().fold(0.0, f64::max),
+                        error_charge: e[0],
+                        error_speed: e[1],
+                        error_distance: e[2],
+                        steps: run.stats.steps,
+                        rhs_evals: run.stats.rhs_evals + run.stats.ls_rhs_evals,
+                        jac_evals: run.stats.jac_evals,
+                        median_seconds: median,
+                        failure: None,
+                    }
+                }
+                Err(err) => StudyPoint {
+                    solver,
+                    rtol,
+                    error: f64::NAN,
+                    error_charge: f64::NAN,
+                    error_speed: f64::NAN,
+                    error_distance: f64::NAN,
+                    steps: 0,
+                    rhs_evals: 0,
+                    jac_evals: 0,
+                    median_seconds: median,
+                    failure: Some(err.to_string()),
+                },
+            };
+            points.push(point);
+        }
+    }
+    Ok(Study {
+        scenario: scenario.name.clone(),
+        reference_solver,
+        reference_rtol: options.reference_rtol,
+        points,
+    })
+}
+
+impl Study {
+    /// The study as a table.
+    pub fn table(&self) -> String {
+        use std::fmt::Write as _;
+        let mut s = String::new();
+        let _ = writeln!(
+            s,
+            "work-precision on '{}': error = max over the output grid of |Δ| / max|ref| for net charge drawn, speed and distance",
+            self.scenario
+        );
+        let _ = writeln!(
+            s,
+            "reference: {} at rtol {:e}",
+            self.reference_solver, self.reference_rtol
+        );
+        let _ = writeln!(
+            s,
+            "{:<7} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>9} {:>6} {:>12}",
+            "solver",
+            "rtol",
+            "error",
+            "charge",
+            "speed",
+            "distance",
+            "steps",
+            "rhs",
+            "jac",
+            "median [ms]"
+        );
+        for p in &self.points {
+            if let Some(f) = &p.failure {
+                let _ = writeln!(
+                    s,
+                    "{:<7} {:>8.1e} failed: {f}",
+                    p.solver.to_string(),
+                    p.rtol
+                );
+                continue;
+            }
+            let _ = writeln!(
+                s,
+                "{:<7} {:>8.1e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8} {:>9} {:>6} {:>12.3}",
+                p.solver.to_string(),
+                p.rtol,
+                p.error,
+                p.error_charge,
+                p.error_speed,
+                p.error_distance,
+                p.steps,
+                p.rhs_evals,
+                p.jac_evals,
+                p.median_seconds * 1e3
+            );
+        }
+        s
+    }
+
+    /// Work-precision lines: `(median seconds, error)` per solver.
+    pub fn series(&self) -> Vec<crate::plot::Series> {
+        let mut solvers: Vec<SolverKind> = Vec::new();
+        for p in &self.points {
+            if !solvers.contains(&p.solver) {
+                solvers.push(p.solver);
+            }
+        }
+        solvers
+            .into_iter()
+            .map(|solver| {
+                let pts = self
+                    .points
+                    .iter()
+                    .filter(|p| p.solver == solver && p.failure.is_none())
+                    .map(|p| (p.median_seconds, p.error))
+                    .collect();
+                (solver.to_string(), pts)
+            })
+            .collect()
+    }
+
+    /// Write the points as CSV.
+    pub fn write_csv<W: std::io::Write>(&self, out: W) -> csv::Result<()> {
+        let mut w = csv::Writer::from_writer(out);
+        w.write_record([
+            "solver",
+            "rtol",
+            "error",
+            "error_charge",
+            "error_speed",
+            "error_distance",
+            "steps",
+            "rhs_evals",
+            "jac_evals",
+            "median_seconds",
+            "failure",
+        ])?;
+        for p in &self.points {
+            w.write_record([
+                p.solver.to_string(),
+                format!("{}", p.rtol),
+                format!("{}", p.error),
+                format!("{}", p.error_charge),
+                format!("{}", p.error_speed),
+                format!("{}", p.error_distance),
+                p.steps.to_string(),
+                p.rhs_evals.to_string(),
+                p.jac_evals.to_string(),
+                format!("{}", p.median_seconds),
+                p.failure.clone().unwrap_or_default(),
+            ])?;
+        }
+        w.flush()?;
+        Ok(())
+    }
+}
+
+/// One run of a δ study.
+#[derive(Debug, Clone, Serialize)]
+pub struct DeltaPoint {
+    /// Backend.
+    pub solver: SolverKind,
+    /// Saturation width δ, rad/s.
+    pub delta: f64,
+    /// Final speed, m/s.
+    pub final_speed: f64,
+    /// Distance, m.
+    pub distance: f64,
+    /// Net charge drawn, C.
+    pub net_charge_drawn: f64,
+    /// When ω_w entered the band |ω_w| < δ, if it did, s.
+    pub band_entry: Option<f64>,
+    /// Internal steps.
+    pub steps: u64,
+    /// RHS evaluations (including difference-quotient ones).
+    pub rhs_evals: u64,
+    /// Jacobian evaluations.
+    pub jac_evals: u64,
+    /// Wall time of the run, s.
+    pub seconds: f64,
+    /// Why it failed, if it did.
+    pub failure: Option<String>,
+}
+
+/// Run a scenario for each saturation width δ and each solver.
+pub fn delta_study(
+    scenario: &Scenario,
+    deltas: &[f64],
+    solvers: &[SolverKind],
+    rtol: f64,
+) -> Result<Vec<DeltaPoint>> {
+    if deltas.is_empty() || solvers.is_empty() {
+        return Err(Error::invalid(
+            "deltas/solvers",
+            "(none)",
+            "name at least one of each",
+        ));
+    }
+    let mut out = Vec::new();
+    for &solver in solvers {
+        for &delta in deltas {
+            let mut s = scenario.clone();
+            s.params.delta = delta;
+            s.validate()?;
+            let options = SimOptions {
+                solver,
+                rtol,
+                ..SimOptions::default()
+            };
+            let start = Instant::now();
+            let result = simulate(&s, &options);
+            let seconds = start.elapsed().as_secs_f64();
+            out.push(match result {
+                Ok(run) => {
+                    let o = run.last().map(|x| x.out).unwrap_or_default();
+                    DeltaPoint {
+                        solver,
+                        delta,
+                        final_speed: o.speed,
+                        distance: o.distance,
+                        net_charge_drawn: o.net_charge_drawn,
+                        band_entry: run
+                            .events
+                            .iter()
+                            .find(|e| e.kind == crate::sim::EventKind::BandEntry)
+                            .map(|e| e.t),
+                        steps: run.stats.steps,
+                        rhs_evals: run.stats.rhs_evals + run.stats.ls_rhs_evals,
+                        jac_evals: run.stats.jac_evals,
+                        seconds,
+                        failure: None,
+                    }
+                }
+                Err(e) => DeltaPoint {
+                    solver,
+                    delta,
+                    final_speed: f64::NAN,
+                    distance: f64::NAN,
+                    net_charge_drawn: f64::NAN,
+                    band_entry: None,
+                    steps: 0,
+                    rhs_evals: 0,
+                    jac_evals: 0,
+                    seconds,
+                    failure: Some(e.to_string()),
+                },
+            });
+        }
+    }
+    Ok(out)
+}
+
+/// A δ study as a table.
+pub fn delta_table(scenario: &str, rtol: f64, points: &[DeltaPoint]) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(s, "saturation width study on '{scenario}' at rtol {rtol:e}");
+    let _ = writeln!(
+        s,
+        "{:<7} {:>8} {:>14} {:>12} {:>12} {:>12} {:>8} {:>9} {:>6} {:>10}",
+        "solver",
+        "delta",
+        "final v [m/s]",
+        "distance [m]",
+        "charge [C]",
+        "band entry",
+        "steps",
+        "rhs",
+        "jac",
+        "time [ms]"
+    );
+    for p in points {
+        if let Some(f) = &p.failure {
+            let _ = writeln!(
+                s,
+                "{:<7} {:>8.0e} failed: {f}",
+                p.solver.to_string(),
+                p.delta
+            );
+            continue;
+        }
+        let entry = p
+            .band_entry
+            .map(|t| format!("{t:.6}"))
+            .unwrap_or_else(|| "-".into());
+        let _ = writeln!(
+            s,
+            "{:<7} {:>8.0e} {:>14.4e} {:>12.4} {:>12.4} {:>12} {:>8} {:>9} {:>6} {:>10.2}",
+            p.solver.to_string(),
+            p.delta,
+            p.final_speed,
+            p.distance,
+            p.net_charge_drawn,
+            entry,
+            p.steps,
+            p.rhs_evals,
+            p.jac_evals,
+            p.seconds * 1e3
+        );
+    }
+    s
+}

@@ -1,0 +1,390 @@
+//! The `evsim` binary: outputs, files and exit codes.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn evsim(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_evsim"))
+        .args(args)
+        .output()
+        .expect("run evsim")
+}
+
+fn stdout(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn solver() -> &'static str {
+    if cfg!(feature = "sundials") {
+        "cvode"
+    } else {
+        "rk45"
+    }
+}
+
+/// Bad input: exit code 2, exactly one line on stderr that contains `needle`, no panic.
+fn assert_input_error(o: &Output, needle: &str) {
+    let err = stderr(o);
+    assert_eq!(o.status.code(), Some(2), "stderr: {err}");
+    assert_eq!(err.lines().count(), 1, "one line expected: {err:?}");
+    assert!(err.contains(needle), "{err:?} should mention {needle:?}");
+    assert!(
+        !err.contains("panicked") && !err.contains("RUST_BACKTRACE"),
+        "{err}"
+    );
+}
+
+#[test]
+fn simulate_prints_a_summary() {
+    let o = evsim(&["simulate", "--solver", solver()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    for needle in [
+        "top speed",
+        "10.54",
+        "distance",
+        "charge drawn",
+        "charge regenerated",
+        "state of charge",
+        "events",
+        "steps",
+    ] {
+        assert!(out.contains(needle), "missing {needle:?} in\n{out}");
+    }
+    assert!(o.stderr.is_empty(), "nothing on stderr: {}", stderr(&o));
+}
+
+#[test]
+fn simulate_writes_csv_with_units_and_an_svg() {
+    let dir = tempfile::tempdir().unwrap();
+    let (csv, svg) = (dir.path().join("run.csv"), dir.path().join("run.svg"));
+    let o = evsim(&[
+        "simulate",
+        "--solver",
+        solver(),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut rdr = csv::Reader::from_reader(text.as_bytes());
+    let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
+    for col in [
+        "t [s]",
+        "speed [m/s]",
+        "battery_charge [C]",
+        "battery_voltage [V]",
+        "battery_current [A]",
+        "wheel_torque [N*m]",
+        "distance [m]",
+        "charging [bool]",
+    ] {
+        assert!(
+            header.iter().any(|h| h == col),
+            "no column {col:?} in {header:?}"
+        );
+    }
+    let rows: Vec<csv::StringRecord> = rdr.records().map(Result::unwrap).collect();
+    // 621 grid times minus the 9 breakpoint times, plus the 16 boundary rows (8 segments).
+    assert_eq!(rows.len(), 628);
+    let t_col = header.iter().position(|h| h == "t [s]").unwrap();
+    let last_t: f64 = rows.last().unwrap()[t_col].parse().unwrap();
+    assert_eq!(last_t, 62.0);
+    let svg_text = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        svg_text.starts_with("<svg")
+            && svg_text.contains("speed")
+            && svg_text.contains("battery voltage")
+    );
+}
+
+#[test]
+fn simulate_json_has_the_documented_fields() {
+    let o = evsim(&[
+        "simulate",
+        "--scenario",
+        "full-stop",
+        "--solver",
+        solver(),
+        "--rtol",
+        "1e-9",
+        "--json",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let v: serde_json::Value = serde_json::from_str(&stdout(&o)).expect("one JSON object");
+    for key in [
+        "scenario",
+        "solver",
+        "rtol",
+        "final",
+        "v_max",
+        "charge_drawn_C",
+        "charge_regenerated_C",
+        "events",
+        "stats",
+    ] {
+        assert!(v.get(key).is_some(), "missing {key}");
+    }
+    for key in ["t", "q1", "p11", "q_batt", "v", "x"] {
+        assert!(v["final"].get(key).is_some(), "missing final.{key}");
+    }
+    for key in ["steps", "rhs_evals", "jac_evals", "error_test_failures"] {
+        assert!(v["stats"][key].is_u64(), "missing stats.{key}");
+    }
+    assert_eq!(v["scenario"], "full-stop");
+    assert_eq!(v["rtol"], 1e-9);
+    assert!((v["v_max"].as_f64().unwrap() - 10.5387).abs() < 1e-3);
+    // Charge bookkeeping: drawn − regenerated = net = q1 − q10.
+    let net = v["charge_drawn_C"].as_f64().unwrap() - v["charge_regenerated_C"].as_f64().unwrap();
+    let q1 = v["final"]["q1"].as_f64().unwrap();
+    assert!(
+        (net - (q1 - 648_000.0)).abs() < 1e-6,
+        "{net} vs {}",
+        q1 - 648_000.0
+    );
+    let kinds: Vec<&str> = v["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["kind"].as_str().unwrap())
+        .collect();
+    assert!(kinds.contains(&"band-entry"), "{kinds:?}");
+}
+
+#[test]
+fn events_lists_the_band_entry_of_the_full_stop() {
+    let o = evsim(&["events", "--scenario", "full-stop", "--solver", solver()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    let entry = out
+        .lines()
+        .find(|l| l.starts_with("band-entry"))
+        .unwrap_or_else(|| panic!("{out}"));
+    let t: f64 = entry.split_whitespace().nth(1).unwrap().parse().unwrap();
+    assert!((52.0..54.0).contains(&t), "{entry}");
+    assert_eq!(
+        out.lines().filter(|l| l.starts_with("breakpoint")).count(),
+        9
+    );
+}
+
+#[test]
+fn scenario_show_round_trips_through_a_file() {
+    let dir = tempfile::tempdir().unwrap();
+    for name in ["seed", "full-stop"] {
+        let shown = evsim(&["scenario", "show", name]);
+        assert!(shown.status.success());
+        let path = dir.path().join(format!("{name}.toml"));
+        std::fs::write(&path, &shown.stdout).unwrap();
+        let from_file = evsim(&[
+            "simulate",
+            "--scenario",
+            path.to_str().unwrap(),
+            "--solver",
+            solver(),
+            "--json",
+        ]);
+        let builtin = evsim(&[
+            "simulate",
+            "--scenario",
+            name,
+            "--solver",
+            solver(),
+            "--json",
+        ]);
+        assert!(from_file.status.success(), "{}", stderr(&from_file));
+        assert_eq!(
+            stdout(&from_file),
+            stdout(&builtin),
+            "{name}: file and built-in differ"
+        );
+        // And `show` of the file prints it back unchanged.
+        let again = evsim(&["scenario", "show", path.to_str().unwrap()]);
+        assert_eq!(stdout(&again), stdout(&shown));
+    }
+    let list = stdout(&evsim(&["scenario", "list"]));
+    assert!(list.contains("seed") && list.contains("full-stop"));
+}
+
+#[test]
+fn study_reports_errors_costs_and_the_reference() {
+    let dir = tempfile::tempdir().unwrap();
+    let (csv, svg) = (dir.path().join("wp.csv"), dir.path().join("wp.svg"));
+    let o = evsim(&[
+        "study",
+        "--rtol-from",
+        "1e-4",
+        "--rtol-to",
+        "1e-7",
+        "--repeats",
+        "1",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    assert!(out.contains("reference:"), "{out}");
+    let rows = std::fs::read_to_string(&csv).unwrap();
+    let n_solvers = if cfg!(feature = "sundials") { 2 } else { 1 };
+    assert_eq!(rows.lines().count(), 1 + 4 * n_solvers, "{rows}");
+    // Tighter tolerance, smaller error (for each solver, first against last).
+    let mut rdr = csv::Reader::from_reader(rows.as_bytes());
+    let recs: Vec<csv::StringRecord> = rdr.records().map(Result::unwrap).collect();
+    for chunk in recs.chunks(4) {
+        let e0: f64 = chunk[0][2].parse().unwrap();
+        let e3: f64 = chunk[3][2].parse().unwrap();
+        assert!(e3 < e0 && e3 > 0.0, "{} errors {e0} -> {e3}", &chunk[0][0]);
+    }
+    assert!(
+        std::fs::read_to_string(&svg)
+            .unwrap()
+            .contains("work-precision")
+    );
+}
+
+#[test]
+fn compare_overlays_two_scenarios() {
+    let dir = tempfile::tempdir().unwrap();
+    let svg = dir.path().join("cmp.svg");
+    let o = evsim(&[
+        "compare",
+        "--scenario",
+        "seed",
+        "--scenario",
+        "full-stop",
+        "--solver",
+        solver(),
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(stdout(&o).contains("full-stop") && stdout(&o).contains("band entries"));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(
+        text.contains("seed") && text.contains("full-stop"),
+        "legend names both runs"
+    );
+}
+
+#[test]
+fn bad_input_gets_one_line_and_exit_code_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |name: &str, text: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let malformed = write("bad.toml", "cycles = [1,\n");
+    let negative_mass = write("mass.toml", "[parameters]\nmass = -200.0\n");
+    let empty_profile = write("empty.toml", "[profile]\npoints = []\n");
+    let decreasing = write(
+        "dec.toml",
+        "[profile]\npoints = [[0.0, 0.0], [2.0, 10.0], [1.0, 0.0]]\n",
+    );
+    let unwritable = dir.path().join("no/such/dir/out.csv");
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (
+            vec!["simulate", "--scenario", "nope"],
+            "unknown scenario 'nope'",
+        ),
+        (vec!["simulate", "--scenario", &malformed], "bad.toml"),
+        (vec!["simulate", "--scenario", &negative_mass], "mass"),
+        (
+            vec!["simulate", "--scenario", &empty_profile],
+            "at least two",
+        ),
+        (
+            vec!["simulate", "--scenario", &decreasing],
+            "does not increase",
+        ),
+        (vec!["simulate", "--rtol", "0"], "--rtol"),
+        (vec!["simulate", "--rtol", "1"], "--rtol"),
+        (vec!["simulate", "--rtol", "NaN"], "not a finite number"),
+        (vec!["simulate", "--atol", "inf"], "not a finite number"),
+        (vec!["simulate", "--solver", "euler"], "euler"),
+        (vec!["simulate", "--cycles", "-1"], "--cycles"),
+        (
+            vec!["simulate", "--solver", "rk45", "--jacobian", "analytic"],
+            "--jacobian",
+        ),
+        (
+            vec!["simulate", "--csv", unwritable.to_str().unwrap()],
+            "cannot write",
+        ),
+        (
+            vec!["study", "--rtol-from", "1e-8", "--rtol-to", "1e-4"],
+            "rtol-to",
+        ),
+        (vec!["frobnicate"], "frobnicate"),
+    ];
+    for (args, needle) in cases {
+        let o = evsim(&args);
+        assert_input_error(&o, needle);
+        assert!(
+            o.stdout.is_empty(),
+            "{args:?}: nothing on stdout on bad input"
+        );
+    }
+}
+
+#[test]
+fn a_solver_failure_exits_1_and_keeps_the_trajectory() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv = dir.path().join("partial.csv");
+    let o = evsim(&[
+        "simulate",
+        "--solver",
+        solver(),
+        "--max-steps",
+        "20",
+        "--csv",
+        csv.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert_eq!(err.lines().count(), 1, "{err}");
+    assert!(
+        err.contains("reached t = 2.0") && err.contains("partial.csv"),
+        "{err}"
+    );
+    let rows = std::fs::read_to_string(&csv).unwrap();
+    assert!(rows.lines().count() > 20, "partial trajectory kept");
+    assert!(
+        rows.lines().last().unwrap().ends_with("failure"),
+        "last row marks the failure"
+    );
+    // The summary of what was computed still reaches stdout.
+    assert!(stdout(&o).contains("top speed"));
+}
+
+#[test]
+fn help_and_version_exit_0() {
+    assert!(evsim(&["--help"]).status.success());
+    assert!(evsim(&["study", "--help"]).status.success());
+    assert!(stdout(&evsim(&["study", "--help"])).contains("The error of a run"));
+    assert!(evsim(&["--version"]).status.success());
+}
+
+#[test]
+fn the_main_job_writes_into_the_folder_it_names() {
+    // What `make run` does, into a temporary folder.
+    let dir = tempfile::tempdir().unwrap();
+    let (csv, svg) = (dir.path().join("seed.csv"), dir.path().join("seed.svg"));
+    let o = evsim(&[
+        "simulate",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--plot",
+        svg.to_str().unwrap(),
+    ]);
+    assert!(o.status.success());
+    assert!(Path::new(&csv).is_file() && Path::new(&svg).is_file());
+}
