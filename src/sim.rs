@@ -267,15 +267,15 @@ impl Simulation {
             .filter(|s| matches!(s.kind, SampleKind::Grid | SampleKind::Boundary))
     }
 
-    fn observe(&mut self, out: &Outputs) {
-        if out.speed > self.top_speed.1 {
-            self.top_speed = (out.t, out.speed);
+    fn observe(&mut self, t: f64, speed: f64, motor_current: f64) {
+        if speed > self.top_speed.1 {
+            self.top_speed = (t, speed);
         }
-        if out.motor_current > self.peak_motor_current.1 {
-            self.peak_motor_current = (out.t, out.motor_current);
+        if motor_current > self.peak_motor_current.1 {
+            self.peak_motor_current = (t, motor_current);
         }
-        if -out.motor_current > self.peak_charging_current.1 {
-            self.peak_charging_current = (out.t, -out.motor_current);
+        if -motor_current > self.peak_charging_current.1 {
+            self.peak_charging_current = (t, -motor_current);
         }
     }
 }
@@ -427,7 +427,7 @@ impl Run<'_> {
         let mut s = [0.0; N_STATES];
         s.copy_from_slice(state);
         let out = integ.problem().outputs(t, &s);
-        self.sim.observe(&out);
+        self.sim.observe(t, out.speed, out.motor_current);
         self.sim.samples.push(Sample {
             kind,
             state: s,
@@ -569,8 +569,8 @@ fn drive<I: Integrator<Problem = EvModel>>(
             }
             let t = integ.t();
             run.grid_until(integ, t, [seg.t0, seg.t1, last_event])?;
-            let out = integ.problem().outputs(t, integ.y());
-            run.sim.observe(&out);
+            let (v, i) = integ.problem().speed_and_current(t, integ.y());
+            run.sim.observe(t, v, i);
             if outcome == StepOutcome::StopTime {
                 break;
             }

@@ -145,6 +145,7 @@ pub struct Outputs {
 /// Intermediate quantities of the right-hand side at one point.
 struct Point {
     ratio: f64,
+    inv_ratio: f64,
     omega_w: f64,
     omega_m: f64,
     e1: f64,
@@ -160,8 +161,26 @@ pub struct EvModel {
     cb: f64,
     q10: f64,
     r: f64,
+    /// Reciprocals the right-hand side multiplies by: it is evaluated thousands of times
+    /// per drive, and a division costs several multiplications.
+    inv: Reciprocals,
     segment: Segment,
     mode: Mode,
+    /// dθ/dt on the current segment, deg/s, and its θ range (for clamping).
+    theta_rate: f64,
+    theta_range: (f64, f64),
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Reciprocals {
+    cb: f64,
+    r: f64,
+    mass: f64,
+    tire_radius: f64,
+    mass_tire_radius: f64,
+    delta: f64,
+    /// (m_max − m_min) / 45°.
+    ratio_per_degree: f64,
 }
 
 impl EvModel {
@@ -169,22 +188,47 @@ impl EvModel {
     pub fn new(params: Params, variants: Variants, profile: &StickProfile) -> Result<Self> {
         params.validate()?;
         let segment = profile.segments(profile.end())[0];
-        let mode = Mode::new(segment.sign, variants.cutoff);
-        Ok(EvModel {
+        let inv = Reciprocals {
+            cb: 1.0 / params.capacitance(),
+            r: 1.0 / params.resistance(),
+            mass: 1.0 / params.mass,
+            tire_radius: 1.0 / params.tire_radius,
+            mass_tire_radius: 1.0 / (params.mass * params.tire_radius),
+            delta: 1.0 / params.delta,
+            ratio_per_degree: (params.ratio_max - params.ratio_min) / MAX_ANGLE,
+        };
+        let mut model = EvModel {
             cb: params.capacitance(),
             q10: params.initial_charge(),
             r: params.resistance(),
+            inv,
             params,
             variants,
             segment,
-            mode,
-        })
+            mode: Mode::new(segment.sign, variants.cutoff),
+            theta_rate: 0.0,
+            theta_range: (0.0, 0.0),
+        };
+        model.set_segment(&segment);
+        Ok(model)
     }
 
     /// Move to a segment: its θ(t) and its frozen modes.
     pub fn set_segment(&mut self, segment: &Segment) {
         self.segment = *segment;
         self.mode = Mode::new(segment.sign, self.variants.cutoff);
+        self.theta_rate = (segment.theta1 - segment.theta0) / (segment.t1 - segment.t0);
+        self.theta_range = (
+            segment.theta0.min(segment.theta1),
+            segment.theta0.max(segment.theta1),
+        );
+    }
+
+    /// θ(t) on the current segment, clamped to the segment's angles (a solver may evaluate
+    /// a hair outside it).
+    pub fn stick_angle(&self, t: f64) -> f64 {
+        (self.segment.theta0 + (t - self.segment.t0) * self.theta_rate)
+            .clamp(self.theta_range.0, self.theta_range.1)
     }
 
     /// The parameters.
@@ -213,27 +257,28 @@ impl EvModel {
         if theta <= 0.0 {
             p.ratio_min
         } else {
-            p.ratio_min + (p.ratio_max - p.ratio_min) * theta / MAX_ANGLE
+            p.ratio_min + self.inv.ratio_per_degree * theta
         }
     }
 
     /// sat(x/δ) ∈ [−1, 1].
     fn saturation(&self, omega_w: f64) -> f64 {
-        (omega_w / self.params.delta).clamp(-1.0, 1.0)
+        (omega_w * self.inv.delta).clamp(-1.0, 1.0)
     }
 
     fn point(&self, t: f64, y: &[f64]) -> Point {
         let p = &self.params;
-        let ratio = self.gear_ratio(self.segment.angle(t));
-        let omega_w = y[MOMENTUM] / (p.mass * p.tire_radius);
-        let omega_m = omega_w / ratio;
+        let ratio = self.gear_ratio(self.stick_angle(t));
+        let inv_ratio = 1.0 / ratio;
+        let omega_w = y[MOMENTUM] * self.inv.mass_tire_radius;
+        let omega_m = omega_w * inv_ratio;
         let q1 = self.q10 + y[CHARGE_DRAWN];
         let e1 = match self.variants.battery_voltage {
-            BatteryVoltage::Seed => q1 / self.cb,
-            BatteryVoltage::Consistent => (2.0 * self.q10 - q1) / self.cb,
+            BatteryVoltage::Seed => q1 * self.inv.cb,
+            BatteryVoltage::Consistent => (2.0 * self.q10 - q1) * self.inv.cb,
         };
         let current = if self.mode.battery_connected {
-            (e1 - p.torque_constant * omega_m) / self.r
+            (e1 - p.torque_constant * omega_m) * self.inv.r
         } else {
             0.0
         };
@@ -244,12 +289,18 @@ impl EvModel {
         };
         Point {
             ratio,
+            inv_ratio,
             omega_w,
             omega_m,
             e1,
             current,
             brake,
         }
+    }
+
+    /// Vehicle speed and motor current at `(t, y)`: what the simulation tracks at every step.
+    pub fn speed_and_current(&self, t: f64, y: &[f64]) -> (f64, f64) {
+        (y[MOMENTUM] * self.inv.mass, self.point(t, y).current)
     }
 
     /// Every output at `(t, y)` on the current segment.
@@ -261,7 +312,7 @@ impl EvModel {
         let f1 = pt.current;
         Outputs {
             t,
-            stick_angle: self.segment.angle(t),
+            stick_angle: self.stick_angle(t),
             gear_ratio: pt.ratio,
             q1,
             battery_charge: q_batt,
@@ -307,12 +358,12 @@ impl OdeSystem for EvModel {
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
         let p = &self.params;
         let pt = self.point(t, y);
-        let (alpha, b, rt) = (p.torque_constant, p.viscous_friction, p.tire_radius);
+        let (alpha, b, inv_rt) = (p.torque_constant, p.viscous_friction, self.inv.tire_radius);
         let i = pt.current;
         dy[CHARGE_DRAWN] = i;
         dy[MOMENTUM] =
-            (alpha * i - b * pt.omega_m) / (pt.ratio * rt) - (b * pt.omega_w + pt.brake) / rt;
-        dy[DISTANCE] = y[MOMENTUM] / p.mass;
+            ((alpha * i - b * pt.omega_m) * pt.inv_ratio - (b * pt.omega_w + pt.brake)) * inv_rt;
+        dy[DISTANCE] = y[MOMENTUM] * self.inv.mass;
         dy[DRAWN] = i.max(0.0);
         dy[REGENERATED] = (-i).max(0.0);
         dy[E_RESISTANCE] = i * i * self.r;

@@ -57,6 +57,10 @@ pub struct EventLocator {
     g: Vec<f64>,
     y: Vec<f64>,
     evals: u64,
+    // Scratch for `next_event`, kept to avoid allocating on every step.
+    prev_g: Vec<f64>,
+    prev_sign: Vec<i8>,
+    g_s: Vec<f64>,
 }
 
 fn sign(v: f64) -> i8 {
@@ -82,6 +86,9 @@ impl EventLocator {
             g: vec![0.0; m],
             y: Vec::new(),
             evals: 0,
+            prev_g: vec![0.0; m],
+            prev_sign: vec![0; m],
+            g_s: vec![0.0; m],
         }
     }
 
@@ -155,8 +162,39 @@ impl EventLocator {
         let checks = self.options.interior_checks;
         let (t0, span) = (self.t_lo, t_hi - self.t_lo);
         let mut prev_t = t0;
-        let mut prev_g = self.g_lo.clone();
-        let mut prev_sign = self.sign_lo.clone();
+        let mut prev_g = std::mem::take(&mut self.prev_g);
+        let mut prev_sign = std::mem::take(&mut self.prev_sign);
+        let mut g_s = std::mem::take(&mut self.g_s);
+        prev_g.clone_from(&self.g_lo);
+        prev_sign.clone_from(&self.sign_lo);
+        let result = self.scan(
+            integ,
+            t0,
+            span,
+            checks,
+            t_hi,
+            &mut prev_t,
+            &mut prev_g,
+            &mut prev_sign,
+            &mut g_s,
+        );
+        (self.prev_g, self.prev_sign, self.g_s) = (prev_g, prev_sign, g_s);
+        result
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn scan<I: Integrator + ?Sized>(
+        &mut self,
+        integ: &mut I,
+        t0: f64,
+        span: f64,
+        checks: usize,
+        t_hi: f64,
+        prev_t: &mut f64,
+        prev_g: &mut Vec<f64>,
+        prev_sign: &mut Vec<i8>,
+        g_s: &mut Vec<f64>,
+    ) -> Result<Option<Vec<Event>>, SolverError> {
         for j in 1..=checks + 1 {
             let at_end = j == checks + 1;
             let s = if at_end {
@@ -168,7 +206,7 @@ impl EventLocator {
                 self.y.copy_from_slice(integ.y());
             }
             self.eval_at(integ, s, !at_end)?;
-            let g_s = self.g.clone();
+            g_s.clone_from(&self.g);
             let mut crossed = Vec::new();
             for i in 0..g_s.len() {
                 let (before, now) = (prev_sign[i], sign(g_s[i]));
@@ -190,7 +228,7 @@ impl EventLocator {
             if !crossed.is_empty() {
                 let mut located = Vec::with_capacity(crossed.len());
                 for &(i, way) in &crossed {
-                    let t_root = self.illinois(integ, i, (prev_t, prev_g[i]), (s, g_s[i]))?;
+                    let t_root = self.illinois(integ, i, (*prev_t, prev_g[i]), (s, g_s[i]))?;
                     located.push(Event {
                         t: t_root,
                         index: i,
@@ -226,12 +264,12 @@ impl EventLocator {
                 }
                 return Ok(Some(located));
             }
-            prev_t = s;
-            prev_g = g_s;
+            *prev_t = s;
+            prev_g.clone_from(g_s);
         }
         self.t_lo = t_hi;
-        self.g_lo.copy_from_slice(&prev_g);
-        self.sign_lo = prev_sign;
+        self.g_lo.copy_from_slice(prev_g);
+        self.sign_lo.clone_from(prev_sign);
         Ok(None)
     }
 

@@ -57,8 +57,12 @@ pub struct Rk45<P: OdeSystem> {
     k: [Vec<f64>; 7],
     y_stage: Vec<f64>,
     y_new: Vec<f64>,
+    y_err: Vec<f64>,
     /// Dense-output coefficients of the last accepted step (Hairer's `RCONT`).
     rcont: [Vec<f64>; 5],
+    dense_ready: bool,
+    /// Absolute tolerance per component.
+    atol: Vec<f64>,
     t_old: f64,
     h_old: f64,
     /// Step size to try next; 0 before the first step (then Hairer's heuristic picks it).
@@ -117,7 +121,10 @@ impl<P: OdeSystem> Rk45<P> {
             k: std::array::from_fn(|_| zeros()),
             y_stage: zeros(),
             y_new: zeros(),
+            y_err: zeros(),
             rcont: std::array::from_fn(|_| zeros()),
+            dense_ready: false,
+            atol: (0..n).map(|i| config.tolerances.atol.get(i)).collect(),
             t_old: t0,
             h_old: 0.0,
             h: 0.0,
@@ -134,11 +141,7 @@ impl<P: OdeSystem> Rk45<P> {
     }
 
     fn atol(&self, i: usize) -> f64 {
-        self.config.tolerances.atol.get(i)
-    }
-
-    fn scale(&self, i: usize, a: f64, b: f64) -> f64 {
-        self.atol(i) + self.config.tolerances.rtol * a.abs().max(b.abs())
+        self.atol[i]
     }
 
     /// Evaluate the right-hand side into `k[stage]` at `(t, y_or_stage)`.
@@ -244,19 +247,22 @@ impl<P: OdeSystem> Rk45<P> {
     /// One attempt of size `h` from `(t, y)`: fills `y_new`, `k[1..7]` and returns the error
     /// norm (`None` when a stage evaluation failed recoverably).
     fn attempt(&mut self, h: f64) -> Result<Option<f64>, SolverError> {
-        let (n, t) = (self.n, self.t);
+        let t = self.t;
         for s in 1..7 {
+            // y_s = y + h Σ_j a_sj k_j, as axpys over whole slices (no per-element indexing).
             let target_is_stage = s < 6;
-            for i in 0..n {
-                let mut acc = 0.0;
-                for (j, a) in A[s].iter().enumerate().take(s) {
-                    acc += a * self.k[j][i];
-                }
-                let v = self.y[i] + h * acc;
-                if target_is_stage {
-                    self.y_stage[i] = v;
-                } else {
-                    self.y_new[i] = v;
+            let dst = if target_is_stage {
+                &mut self.y_stage
+            } else {
+                &mut self.y_new
+            };
+            dst.copy_from_slice(&self.y);
+            for (j, a) in A[s].iter().enumerate().take(s) {
+                if *a != 0.0 {
+                    let c = h * a;
+                    for (d, kj) in dst.iter_mut().zip(&self.k[j]) {
+                        *d += c * kj;
+                    }
                 }
             }
             let ts = if s < 5 { t + C[s] * h } else { t + h };
@@ -272,17 +278,25 @@ impl<P: OdeSystem> Rk45<P> {
                 }
             }
         }
-        // Stage 6 was evaluated at the stage vector; keep it for the stiffness test.
-        let mut err = 0.0;
-        for i in 0..n {
-            let mut e = 0.0;
-            for (s, ec) in E.iter().enumerate() {
-                e += ec * self.k[s][i];
+        // Error estimate h Σ e_s k_s, weighted by atol + rtol max(|y|, |y_new|), into its own
+        // buffer: the stiffness test still needs the stage-6 vector.
+        let y_err = &mut self.y_err;
+        y_err.fill(0.0);
+        for (s, ec) in E.iter().enumerate() {
+            if *ec != 0.0 {
+                for (e, ks) in y_err.iter_mut().zip(&self.k[s]) {
+                    *e += ec * ks;
+                }
             }
-            let sk = self.scale(i, self.y[i], self.y_new[i]);
-            err += (h * e / sk).powi(2);
         }
-        Ok(Some((err / n as f64).sqrt()))
+        let rtol = self.config.tolerances.rtol;
+        let mut err = 0.0;
+        for (((e, y0), y1), a) in y_err.iter().zip(&self.y).zip(&self.y_new).zip(&self.atol) {
+            let sk = a + rtol * y0.abs().max(y1.abs());
+            let r = h * e / sk;
+            err += r * r;
+        }
+        Ok(Some((err / self.n as f64).sqrt()))
     }
 
     fn stiffness_test(&mut self, h: f64) {
@@ -314,20 +328,41 @@ impl<P: OdeSystem> Rk45<P> {
         }
     }
 
-    fn store_dense_output(&mut self, h: f64) {
-        for i in 0..self.n {
-            let ydiff = self.y_new[i] - self.y[i];
-            let bspl = h * self.k[0][i] - ydiff;
-            self.rcont[0][i] = self.y[i];
-            self.rcont[1][i] = ydiff;
-            self.rcont[2][i] = bspl;
-            self.rcont[3][i] = ydiff - h * self.k[6][i] - bspl;
-            let mut d = 0.0;
-            for (s, dc) in D.iter().enumerate() {
-                d += dc * self.k[s][i];
-            }
-            self.rcont[4][i] = h * d;
+    /// Hairer's dense-output coefficients of the last accepted step, computed on the first
+    /// request: most steps are never interpolated. After the accepted step's FSAL swap the
+    /// step's data is still in place until the next step: `y_new` holds the old y, `k[6]` the
+    /// old f(t, y), `k[0]` the new one, `k[2..6]` the stages.
+    fn ensure_dense_output(&mut self) {
+        if self.dense_ready {
+            return;
         }
+        let h = self.h_old;
+        let (y_old, y1) = (&self.y_new, &self.y);
+        let (k1_old, k7) = (&self.k[6], &self.k[0]);
+        let [r0, r1, r2, r3, r4] = &mut self.rcont;
+        r0.copy_from_slice(y_old);
+        for i in 0..self.n {
+            let ydiff = y1[i] - y_old[i];
+            let bspl = h * k1_old[i] - ydiff;
+            r1[i] = ydiff;
+            r2[i] = bspl;
+            r3[i] = ydiff - h * k7[i] - bspl;
+        }
+        r4.fill(0.0);
+        for (s, dc) in D.iter().enumerate() {
+            let ks = match s {
+                0 => k1_old,
+                6 => k7,
+                _ => &self.k[s],
+            };
+            if *dc != 0.0 {
+                let c = h * dc;
+                for (r, k) in r4.iter_mut().zip(ks) {
+                    *r += c * k;
+                }
+            }
+        }
+        self.dense_ready = true;
     }
 }
 
@@ -415,6 +450,10 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         let expo1 = 0.2 - self.config.beta * 0.75;
         let (facc1, facc2) = (1.0 / self.config.fac_min, 1.0 / self.config.fac_max);
         let safe = self.config.safety;
+        // Attempts overwrite the stages the lazy dense output needs: until a step is accepted
+        // there is no interval to interpolate on.
+        self.h_old = 0.0;
+        self.dense_ready = false;
         loop {
             let mut h = self.h;
             if 0.1 * h.abs() <= self.t.abs() * UROUND
@@ -445,7 +484,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
                 self.fac_old = err.max(1e-4);
                 self.stats.steps += 1;
                 self.stiffness_test(h);
-                self.store_dense_output(h);
+                self.dense_ready = false;
                 self.k.swap(0, 6);
                 std::mem::swap(&mut self.y, &mut self.y_new);
                 self.t_old = self.t;
@@ -523,6 +562,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         if self.h_old == 0.0 || t < lo || t > hi {
             return Err(SolverError::TimeOutOfRange { t, lo, hi });
         }
+        self.ensure_dense_output();
         let h = self.h_old;
         let s = (t - self.t_old) / h;
         let s1 = 1.0 - s;
