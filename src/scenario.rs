@@ -150,7 +150,7 @@ impl Scenario {
     fn parse(text: &str, origin: &str, default_name: &str) -> Result<Self> {
         let file: ScenarioFile = toml::from_str(text).map_err(|e| Error::ScenarioFile {
             path: origin.into(),
-            message: one_line(&e.to_string()),
+            message: describe_toml_error(&e, text),
         })?;
         let profile = match file.profile {
             None => StickProfile::seed(),
@@ -242,21 +242,26 @@ impl Scenario {
     }
 }
 
-/// TOML errors come with a source excerpt over several lines; keep the first line and the
-/// message, which name the line, the column and the problem.
-fn one_line(message: &str) -> String {
-    let lines: Vec<&str> = message
-        .lines()
+/// TOML errors come with a source excerpt over several lines. Keep one line: the parser's
+/// first line (which gives line and column), the offending source line (which names the key)
+/// and the message.
+fn describe_toml_error(err: &toml::de::Error, source: &str) -> String {
+    let full = err.to_string();
+    let head = full.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("malformed TOML");
+    let message = err.message().trim();
+    let excerpt = err
+        .span()
+        .and_then(|span| {
+            let start = source[..span.start.min(source.len())].rfind('\n').map_or(0, |i| i + 1);
+            source[start..].lines().next()
+        })
         .map(str::trim)
-        .filter(|l| !l.is_empty())
-        .collect();
-    let head = lines.first().copied().unwrap_or("malformed TOML");
-    let detail = lines.last().copied().unwrap_or("");
-    if lines.len() > 1 && detail != head {
-        format!("{head}: {detail}")
-    } else {
-        head.to_string()
+        .filter(|l| !l.is_empty());
+    match excerpt {
+        Some(line) => format!("{head}: `{line}`: {message}"),
+        None => format!("{head}: {message}"),
     }
+    .replace('\n', " ")
 }
 
 #[cfg(test)]

@@ -62,6 +62,10 @@ pub enum Jacobian {
     DifferenceQuotient,
 }
 
+/// The default step budget per segment piece: 40× what RK45 needs in the stiffest piece of
+/// the built-in drives (the full stop's brake band, ~25 000 steps).
+pub const DEFAULT_MAX_STEPS: u64 = 1_000_000;
+
 /// Solver and output options of a simulation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimOptions {
@@ -76,7 +80,9 @@ pub struct SimOptions {
     pub jacobian: Jacobian,
     /// Spacing of the output grid, s.
     pub output_step: f64,
-    /// Most internal steps per segment piece (between restarts).
+    /// Most internal steps per segment piece (between restarts). The default,
+    /// [`DEFAULT_MAX_STEPS`], stops a hopeless run (a tolerance the problem cannot meet
+    /// takes ever smaller steps) instead of letting it run for hours; `None` removes it.
     pub max_steps: Option<u64>,
     /// Time tolerance of the located saturation-edge events, s.
     pub event_time_tol: f64,
@@ -94,7 +100,7 @@ impl Default for SimOptions {
             atol: None,
             jacobian: Jacobian::Analytic,
             output_step: 0.1,
-            max_steps: None,
+            max_steps: Some(DEFAULT_MAX_STEPS),
             event_time_tol: 1e-12,
         }
     }

@@ -61,7 +61,7 @@ pub struct ScenarioArgs {
     #[arg(long, default_value = "seed", value_name = "NAME|FILE")]
     pub scenario: String,
     /// Override the brake model's saturation width δ, rad/s (> 0).
-    #[arg(long, value_parser = positive, value_name = "D")]
+    #[arg(long, allow_hyphen_values = true, value_parser = positive, value_name = "D")]
     pub delta: Option<f64>,
     /// Override the battery-voltage variant.
     #[arg(long, value_enum)]
@@ -70,7 +70,7 @@ pub struct ScenarioArgs {
     #[arg(long, value_enum)]
     pub cutoff: Option<Cutoff>,
     /// Play the stick profile this many times back to back (>= 1).
-    #[arg(long, value_parser = cycles, value_name = "N")]
+    #[arg(long, allow_hyphen_values = true, value_parser = cycles, value_name = "N")]
     pub cycles: Option<u32>,
 }
 
@@ -81,20 +81,20 @@ pub struct SolverArgs {
     #[arg(long, value_enum, default_value_t = default_solver())]
     pub solver: SolverKind,
     /// Relative tolerance, in (0, 1).
-    #[arg(long, value_parser = unit_interval, default_value_t = 1e-8, value_name = "R")]
+    #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-8, value_name = "R")]
     pub rtol: f64,
     /// Absolute tolerance of every state in its SI unit (default: rtol x 1 unit).
-    #[arg(long, value_parser = positive, value_name = "A")]
+    #[arg(long, allow_hyphen_values = true, value_parser = positive, value_name = "A")]
     pub atol: Option<f64>,
     /// CVODE's Jacobian: the model's analytic one or difference quotients.
     #[arg(long, value_enum)]
     pub jacobian: Option<Jacobian>,
     /// Output grid spacing, s.
-    #[arg(long, value_parser = positive, default_value_t = 0.1, value_name = "DT")]
+    #[arg(long, allow_hyphen_values = true, value_parser = positive, default_value_t = 0.1, value_name = "DT")]
     pub output_step: f64,
-    /// Most internal steps between restarts (default: no limit).
-    #[arg(long, value_parser = at_least_one, value_name = "N")]
-    pub max_steps: Option<u64>,
+    /// Most internal steps between restarts.
+    #[arg(long, allow_hyphen_values = true, value_parser = at_least_one, default_value_t = evsim::sim::DEFAULT_MAX_STEPS, value_name = "N")]
+    pub max_steps: u64,
 }
 
 pub fn default_solver() -> SolverKind {
@@ -130,10 +130,10 @@ pub struct StudyArgs {
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = default_solvers())]
     pub solvers: Vec<SolverKind>,
     /// Loosest relative tolerance.
-    #[arg(long, value_parser = unit_interval, default_value_t = 1e-3, value_name = "R")]
+    #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-3, value_name = "R")]
     pub rtol_from: f64,
     /// Tightest relative tolerance.
-    #[arg(long, value_parser = unit_interval, default_value_t = 1e-10, value_name = "R")]
+    #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-10, value_name = "R")]
     pub rtol_to: f64,
     /// Tolerances per decade.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=20), value_name = "K")]
@@ -145,13 +145,13 @@ pub struct StudyArgs {
     #[arg(long, value_enum)]
     pub reference_solver: Option<SolverKind>,
     /// Tolerance of the reference run.
-    #[arg(long, value_parser = unit_interval, default_value_t = 1e-13, value_name = "R")]
+    #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-13, value_name = "R")]
     pub reference_rtol: f64,
     /// CVODE's Jacobian.
     #[arg(long, value_enum, default_value_t = Jacobian::Analytic)]
     pub jacobian: Jacobian,
     /// Output grid spacing, s.
-    #[arg(long, value_parser = positive, default_value_t = 0.1, value_name = "DT")]
+    #[arg(long, allow_hyphen_values = true, value_parser = positive, default_value_t = 0.1, value_name = "DT")]
     pub output_step: f64,
     /// Write the points as CSV.
     #[arg(long, value_name = "FILE")]
@@ -202,13 +202,13 @@ pub struct DeltaStudyArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
     /// Saturation widths δ to run, comma-separated, rad/s.
-    #[arg(long, value_delimiter = ',', value_parser = positive, default_values_t = [1e-1, 1e-2, 1e-3, 1e-4, 1e-5])]
+    #[arg(long, allow_hyphen_values = true, value_delimiter = ',', value_parser = positive, default_values_t = [1e-1, 1e-2, 1e-3, 1e-4, 1e-5])]
     pub deltas: Vec<f64>,
     /// Solvers, comma-separated.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = default_solvers())]
     pub solvers: Vec<SolverKind>,
     /// Relative tolerance.
-    #[arg(long, value_parser = unit_interval, default_value_t = 1e-8, value_name = "R")]
+    #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-8, value_name = "R")]
     pub rtol: f64,
     /// Draw solver cost against δ (log-log) as SVG.
     #[arg(long, value_name = "FILE.svg")]

@@ -97,7 +97,7 @@ fn sim_options(a: &SolverArgs) -> Result<SimOptions, Failure> {
         atol: a.atol,
         jacobian: a.jacobian.unwrap_or(Jacobian::Analytic),
         output_step: a.output_step,
-        max_steps: a.max_steps,
+        max_steps: Some(a.max_steps),
         ..SimOptions::default()
     };
     options.validate()?;
