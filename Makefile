@@ -7,15 +7,15 @@ CARGO ?= cargo
 OUT   ?= out
 SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Debian's packages for the CVODE backend: SUNDIALS' headers and libraries, libclang for bindgen.
-DEB_PACKAGES := libsundials-dev libclang-dev
+DEB_PACKAGES := libsundials-dev libclang-dev valgrind
 
-.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck fuzz analysis
+.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck memcheck-run fuzz analysis
 
 deps:
 	@if [ ! -f /usr/include/sundials/sundials_config.h ] || [ ! -f /usr/include/cvode/cvode.h ] \
 	    || ! ls /usr/lib/llvm-*/lib/libclang.so* /usr/lib/x86_64-linux-gnu/libclang*.so* >/dev/null 2>&1 \
-	    || ! command -v cc >/dev/null; then \
-	  echo "Installing $(DEB_PACKAGES) (SUNDIALS headers or libclang missing)"; \
+	    || ! command -v cc >/dev/null || ! command -v valgrind >/dev/null; then \
+	  echo "Installing $(DEB_PACKAGES) (SUNDIALS headers, libclang or valgrind missing)"; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(DEB_PACKAGES) gcc libc6-dev; \
 	fi
@@ -25,7 +25,7 @@ run: deps
 	$(CARGO) run --release --quiet -- simulate --csv $(OUT)/seed.csv --plot $(OUT)/seed.svg
 	@echo "Wrote $(OUT)/seed.csv and $(OUT)/seed.svg"
 
-test: deps test-default test-no-sundials bench-build
+test: deps test-default test-no-sundials bench-build memcheck-run
 
 test-default:
 	$(CARGO) test --release
@@ -40,7 +40,9 @@ bench-build:
 bench: deps
 	$(CARGO) bench
 
-memcheck: deps
+memcheck: deps memcheck-run
+
+memcheck-run:
 	scripts/memcheck.sh
 
 analysis: deps

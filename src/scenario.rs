@@ -247,12 +247,18 @@ impl Scenario {
 /// and the message.
 fn describe_toml_error(err: &toml::de::Error, source: &str) -> String {
     let full = err.to_string();
-    let head = full.lines().map(str::trim).find(|l| !l.is_empty()).unwrap_or("malformed TOML");
+    let head = full
+        .lines()
+        .map(str::trim)
+        .find(|l| !l.is_empty())
+        .unwrap_or("malformed TOML");
     let message = err.message().trim();
     let excerpt = err
         .span()
         .and_then(|span| {
-            let start = source[..span.start.min(source.len())].rfind('\n').map_or(0, |i| i + 1);
+            let start = source[..span.start.min(source.len())]
+                .rfind('\n')
+                .map_or(0, |i| i + 1);
             source[start..].lines().next()
         })
         .map(str::trim)

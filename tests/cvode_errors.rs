@@ -6,7 +6,9 @@
 use std::panic::{AssertUnwindSafe, catch_unwind};
 
 use evsim::cvode::{Cvode, CvodeConfig, Task};
-use evsim::ode::{CallbackError, CallbackResult, Integrator, OdeSystem, SolverError, StepOutcome, Tolerances};
+use evsim::ode::{
+    CallbackError, CallbackResult, Integrator, OdeSystem, SolverError, StepOutcome, Tolerances,
+};
 use evsim::reference::Decay;
 
 /// y' = -y, failing as told once t passes `from`.
@@ -58,8 +60,22 @@ impl OdeSystem for Faulty {
 }
 
 fn solver(kind: Fault) -> Cvode<Faulty> {
-    let cfg = CvodeConfig { tolerances: Tolerances::new(1e-8, 1e-10), ..Default::default() };
-    Cvode::new(Faulty { from: 0.5, kind, calls: 0, failures: 0 }, 0.0, &[1.0], &cfg).unwrap()
+    let cfg = CvodeConfig {
+        tolerances: Tolerances::new(1e-8, 1e-10),
+        ..Default::default()
+    };
+    Cvode::new(
+        Faulty {
+            from: 0.5,
+            kind,
+            calls: 0,
+            failures: 0,
+        },
+        0.0,
+        &[1.0],
+        &cfg,
+    )
+    .unwrap()
 }
 
 fn run_to(s: &mut Cvode<Faulty>, t: f64) -> Result<(f64, evsim::cvode::Outcome), SolverError> {
@@ -71,12 +87,18 @@ fn run_to(s: &mut Cvode<Faulty>, t: f64) -> Result<(f64, evsim::cvode::Outcome),
 fn a_recoverable_failure_that_persists_ends_in_cvodes_error_with_the_time() {
     let mut s = solver(Fault::Recoverable);
     let err = run_to(&mut s, 1.0).unwrap_err();
-    let SolverError::Cvode(f) = &err else { panic!("{err}") };
+    let SolverError::Cvode(f) = &err else {
+        panic!("{err}")
+    };
     assert_eq!(f.function, "CVode");
     assert!(f.flag < 0);
     assert!(f.flag_name.starts_with("CV_"), "{}", f.flag_name);
     assert!(f.t >= 0.5 && f.t < 1.0, "failed at {}", f.t);
-    assert!(f.message.contains("outside the table"), "the callback's message is kept: {}", f.message);
+    assert!(
+        f.message.contains("outside the table"),
+        "the callback's message is kept: {}",
+        f.message
+    );
     // The solver is still usable: its state is where it stopped.
     assert!(s.t() <= 1.0);
 }
@@ -95,7 +117,9 @@ fn a_transient_recoverable_failure_is_retried_and_the_run_succeeds() {
 fn a_fatal_failure_stops_at_once_with_cvodes_flag() {
     let mut s = solver(Fault::Fatal);
     let err = run_to(&mut s, 1.0).unwrap_err();
-    let SolverError::Cvode(f) = &err else { panic!("{err}") };
+    let SolverError::Cvode(f) = &err else {
+        panic!("{err}")
+    };
     assert_eq!(f.flag_name, "CV_RHSFUNC_FAIL");
     assert!(f.message.contains("sensor lost"), "{}", f.message);
     assert!(err.to_string().contains("CV_RHSFUNC_FAIL") && err.to_string().contains("at t ="));
@@ -105,7 +129,9 @@ fn a_fatal_failure_stops_at_once_with_cvodes_flag() {
 fn a_nan_derivative_is_reported_with_the_time() {
     let mut s = solver(Fault::NaN);
     let err = run_to(&mut s, 1.0).unwrap_err();
-    let SolverError::Cvode(f) = &err else { panic!("{err}") };
+    let SolverError::Cvode(f) = &err else {
+        panic!("{err}")
+    };
     assert!(f.message.contains("non-finite"), "{}", f.message);
     assert!(f.t >= 0.5 && f.t < 1.0);
 }
@@ -115,8 +141,14 @@ fn a_panic_in_the_rhs_comes_back_to_the_caller_and_the_process_goes_on() {
     let mut s = solver(Fault::Panic);
     let caught = catch_unwind(AssertUnwindSafe(|| run_to(&mut s, 1.0)));
     let payload = caught.expect_err("the panic is resumed in the caller");
-    let text = payload.downcast_ref::<String>().cloned().unwrap_or_default();
-    assert!(text.contains("user code panicked"), "original payload: {text:?}");
+    let text = payload
+        .downcast_ref::<String>()
+        .cloned()
+        .unwrap_or_default();
+    assert!(
+        text.contains("user code panicked"),
+        "original payload: {text:?}"
+    );
     // The solver can be dropped normally afterwards (valgrind checks nothing leaks), and a new
     // one works.
     drop(s);
@@ -128,7 +160,10 @@ fn a_panic_in_the_rhs_comes_back_to_the_caller_and_the_process_goes_on() {
 #[test]
 fn a_solver_dropped_in_the_middle_of_a_run_frees_everything() {
     for _ in 0..50 {
-        let cfg = CvodeConfig { tolerances: Tolerances::new(1e-9, 1e-12), ..Default::default() };
+        let cfg = CvodeConfig {
+            tolerances: Tolerances::new(1e-9, 1e-12),
+            ..Default::default()
+        };
         let mut s = Cvode::new(Decay { lambda: 3.0 }, 0.0, &[1.0], &cfg).unwrap();
         s.set_stop_time(10.0).unwrap();
         for _ in 0..7 {
@@ -141,17 +176,47 @@ fn a_solver_dropped_in_the_middle_of_a_run_frees_everything() {
 #[test]
 fn nonsensical_options_are_errors_not_panics() {
     let bad = [
-        CvodeConfig { tolerances: Tolerances::new(-1.0, 1e-8), ..Default::default() },
-        CvodeConfig { tolerances: Tolerances::new(1e-6, f64::NAN), ..Default::default() },
-        CvodeConfig { max_order: Some(9), ..Default::default() },
-        CvodeConfig { step: evsim::ode::StepControl { max_step: Some(-1.0), ..Default::default() }, ..Default::default() },
-        CvodeConfig { step: evsim::ode::StepControl { max_steps: Some(0), ..Default::default() }, ..Default::default() },
+        CvodeConfig {
+            tolerances: Tolerances::new(-1.0, 1e-8),
+            ..Default::default()
+        },
+        CvodeConfig {
+            tolerances: Tolerances::new(1e-6, f64::NAN),
+            ..Default::default()
+        },
+        CvodeConfig {
+            max_order: Some(9),
+            ..Default::default()
+        },
+        CvodeConfig {
+            step: evsim::ode::StepControl {
+                max_step: Some(-1.0),
+                ..Default::default()
+            },
+            ..Default::default()
+        },
+        CvodeConfig {
+            step: evsim::ode::StepControl {
+                max_steps: Some(0),
+                ..Default::default()
+            },
+            ..Default::default()
+        },
     ];
     for cfg in bad {
-        let err = Cvode::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &cfg).err().expect("rejected");
+        let err = Cvode::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &cfg)
+            .err()
+            .expect("rejected");
         assert!(matches!(err, SolverError::InvalidOption { .. }), "{err}");
     }
-    let err = Cvode::new(Decay { lambda: 1.0 }, 0.0, &[1.0, 2.0], &CvodeConfig::default()).err().unwrap();
+    let err = Cvode::new(
+        Decay { lambda: 1.0 },
+        0.0,
+        &[1.0, 2.0],
+        &CvodeConfig::default(),
+    )
+    .err()
+    .unwrap();
     assert!(err.to_string().contains("y0"), "{err}");
     // Dense output outside the last step is an error with the interval, not CVODE noise.
     let mut s = Cvode::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &CvodeConfig::default()).unwrap();
@@ -167,11 +232,21 @@ fn too_much_accuracy_is_cvodes_error_with_the_partial_trajectory_kept() {
     use evsim::scenario::Scenario;
     use evsim::sim::{SimOptions, SolverKind, simulate};
     // Below machine precision: CVODE's test uround·‖y‖ > 1 fails at its first step.
-    let options = SimOptions { solver: SolverKind::Cvode, rtol: 1e-17, ..Default::default() };
+    let options = SimOptions {
+        solver: SolverKind::Cvode,
+        rtol: 1e-17,
+        ..Default::default()
+    };
     let err = simulate(&Scenario::seed(), &options).unwrap_err();
     let msg = err.to_string();
-    assert!(msg.contains("CV_TOO_MUCH_ACC") && msg.contains("at t ="), "{msg}");
+    assert!(
+        msg.contains("CV_TOO_MUCH_ACC") && msg.contains("at t ="),
+        "{msg}"
+    );
     let partial = err.partial.expect("partial trajectory");
     assert!(!partial.samples.is_empty());
-    assert_eq!(partial.samples.last().unwrap().kind, evsim::sim::SampleKind::Failure);
+    assert_eq!(
+        partial.samples.last().unwrap().kind,
+        evsim::sim::SampleKind::Failure
+    );
 }

@@ -61,6 +61,7 @@ pub struct Rk45<P: OdeSystem> {
     /// Dense-output coefficients of the last accepted step (Hairer's `RCONT`).
     rcont: [Vec<f64>; 5],
     dense_ready: bool,
+    last_stage_failure: Option<(f64, CallbackError)>,
     /// Absolute tolerance per component.
     atol: Vec<f64>,
     t_old: f64,
@@ -124,6 +125,7 @@ impl<P: OdeSystem> Rk45<P> {
             y_err: zeros(),
             rcont: std::array::from_fn(|_| zeros()),
             dense_ready: false,
+            last_stage_failure: None,
             atol: (0..n).map(|i| config.tolerances.atol.get(i)).collect(),
             t_old: t0,
             h_old: 0.0,
@@ -268,7 +270,10 @@ impl<P: OdeSystem> Rk45<P> {
             let ts = if s < 5 { t + C[s] * h } else { t + h };
             match self.eval(s, ts, target_is_stage) {
                 Ok(()) => {}
-                Err(CallbackError::Recoverable(_)) => return Ok(None),
+                Err(e @ CallbackError::Recoverable(_)) => {
+                    self.last_stage_failure = Some((ts, e));
+                    return Ok(None);
+                }
                 Err(source) => {
                     return Err(SolverError::Callback {
                         what: "right-hand side",
@@ -454,12 +459,21 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         // there is no interval to interpolate on.
         self.h_old = 0.0;
         self.dense_ready = false;
+        let mut last_failure: Option<(f64, CallbackError)> = None;
         loop {
             let mut h = self.h;
             if 0.1 * h.abs() <= self.t.abs() * UROUND
                 || self.config.step.min_step.is_some_and(|hmin| h < hmin)
             {
-                return Err(SolverError::StepSizeTooSmall { t: self.t, h });
+                // If the step collapsed because the right-hand side kept failing, say so.
+                return Err(match last_failure {
+                    Some((t, source)) => SolverError::Callback {
+                        what: "right-hand side",
+                        t,
+                        source,
+                    },
+                    None => SolverError::StepSizeTooSmall { t: self.t, h },
+                });
             }
             let mut last = false;
             if let Some(ts) = self.tstop
@@ -471,6 +485,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
             self.stats.attempted_steps += 1;
             let Some(err) = self.attempt(h)? else {
                 // A stage left the right-hand side's domain: retry with a quarter of the step.
+                last_failure = self.last_stage_failure.take();
                 self.h = 0.25 * h;
                 self.reject = true;
                 self.stats.error_test_failures += 1;

@@ -1,0 +1,15 @@
+//! Scenario files: parsing and validation must return `Ok` or an error for any input, never
+//! panic; an accepted scenario must print back (`to_toml`) to one that parses equal.
+#![no_main]
+
+use evsim::scenario::Scenario;
+use libfuzzer_sys::fuzz_target;
+
+fuzz_target!(|data: &[u8]| {
+    let Ok(text) = std::str::from_utf8(data) else { return };
+    let Ok(scenario) = Scenario::from_toml_str(text) else { return };
+    // Validation already ran; the error-free path must hold up too.
+    let _ = scenario.horizon().expect("a validated scenario has a horizon");
+    let again = Scenario::from_toml_str(&scenario.to_toml()).expect("printed scenario parses");
+    assert_eq!(again, scenario, "to_toml round trip");
+});
