@@ -9,7 +9,7 @@ SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Debian's packages for the CVODE backend: SUNDIALS' headers and libraries, libclang for bindgen.
 DEB_PACKAGES := libsundials-dev libclang-dev valgrind
 
-.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck memcheck-run fuzz analysis
+.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck memcheck-run fuzz analysis analysis-check
 
 deps:
 	@if [ ! -f /usr/include/sundials/sundials_config.h ] || [ ! -f /usr/include/cvode/cvode.h ] \
@@ -25,7 +25,7 @@ run: deps
 	$(CARGO) run --release --quiet -- simulate --csv $(OUT)/seed.csv --plot $(OUT)/seed.svg
 	@echo "Wrote $(OUT)/seed.csv and $(OUT)/seed.svg"
 
-test: deps test-default test-no-sundials bench-build memcheck-run
+test: deps test-default test-no-sundials bench-build memcheck-run analysis-check
 
 test-default:
 	$(CARGO) test --release
@@ -45,5 +45,9 @@ memcheck: deps memcheck-run
 memcheck-run:
 	scripts/memcheck.sh
 
+# docs/ANALYSIS.md and docs/figures/ from evsim's own runs; the check fails if they drifted.
 analysis: deps
-	scripts/analysis.sh
+	$(CARGO) run --release --quiet --example analysis
+
+analysis-check:
+	$(CARGO) run --release --quiet --example analysis -- --check

@@ -83,7 +83,9 @@ fn draw_histories<DB: DrawingBackend>(
         .filter_map(|(_, s)| s.samples.first())
         .map(|s| s.out.t)
         .fold(t_max, f64::min);
-    for (area, (name, unit, get)) in root.split_evenly((3, 3)).iter().zip(PANELS) {
+    for (panel, (area, (name, unit, get))) in
+        root.split_evenly((3, 3)).iter().zip(PANELS).enumerate()
+    {
         let values = runs
             .iter()
             .flat_map(|(_, s)| s.samples.iter().map(|x| get(&x.out)));
