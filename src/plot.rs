@@ -110,15 +110,17 @@ fn draw_histories<DB: DrawingBackend>(
                 sim.samples.iter().map(|s| (s.out.t, get(&s.out))),
                 ShapeStyle::from(&color).stroke_width(2),
             ))?;
-            if runs.len() > 1 {
+            if runs.len() > 1 && panel == 0 {
                 series
                     .label(*label)
                     .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
             }
         }
-        if runs.len() > 1 {
+        // One legend, in the stick-angle panel's empty lower left (θ ≥ 0 until the brakes).
+        if runs.len() > 1 && panel == 0 {
             chart
                 .configure_series_labels()
+                .position(SeriesLabelPosition::LowerLeft)
                 .background_style(WHITE.mix(0.8))
                 .border_style(BLACK.mix(0.3))
                 .label_font(("sans-serif", 13))
