@@ -23,13 +23,11 @@ fn wrapper_cost(c: &mut Criterion) {
         let rust = simulate(&scenario, &options).expect("rust drive");
         let c_run = evsim_c_baseline::seed_drive(rtol, options.output_step).expect("C drive");
         let last = rust.last().unwrap().state;
-        for k in 0..3 {
-            let scale = last[k].abs().max(1.0);
+        for (k, (rust_v, c_v)) in last.iter().zip(&c_run.state).take(3).enumerate() {
+            let scale = rust_v.abs().max(1.0);
             assert!(
-                (last[k] - c_run.state[k]).abs() < 1e3 * rtol * scale,
-                "rtol {rtol}: state {k} {} vs C {}",
-                last[k],
-                c_run.state[k]
+                (rust_v - c_v).abs() < 1e3 * rtol * scale,
+                "rtol {rtol}: state {k} {rust_v} vs C {c_v}"
             );
         }
         eprintln!(

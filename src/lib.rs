@@ -43,6 +43,7 @@
 //! ([`model::Outputs`]); [`sim::Simulation::events`] is the log of breakpoints, zero
 //! crossings of the stick and entries into the brake's saturation band.
 #![warn(missing_docs)]
+#![warn(clippy::undocumented_unsafe_blocks)]
 
 #[cfg(feature = "sundials")]
 pub mod cvode;

@@ -90,9 +90,11 @@ pub struct Arenstorf;
 impl Arenstorf {
     /// μ, the Moon's mass ratio.
     pub const MU: f64 = 0.012277471;
-    /// Initial state `(y1, y2, y1', y2')`.
+    /// Initial state `(y1, y2, y1', y2')`, with the digits Hairer publishes.
+    #[allow(clippy::excessive_precision)]
     pub const Y0: [f64; 4] = [0.994, 0.0, 0.0, -2.00158510637908252240537862224];
-    /// The orbit's period.
+    /// The orbit's period, with the digits Hairer publishes.
+    #[allow(clippy::excessive_precision)]
     pub const PERIOD: f64 = 17.0652165601579625588917206249;
 }
 

@@ -11,8 +11,11 @@ use crate::ode::Stats;
 use crate::scenario::Scenario;
 use crate::sim::{EventKind, SampleKind, Simulation};
 
-/// CSV columns: header (with units) and how to read each from a sample.
-const COLUMNS: [(&str, fn(&Outputs) -> f64); 25] = [
+/// A CSV column: its header (with the unit) and how to read it from a sample.
+type Column = (&'static str, fn(&Outputs) -> f64);
+
+/// The CSV columns, in order.
+const COLUMNS: [Column; 25] = [
     ("t [s]", |o| o.t),
     ("stick_angle [deg]", |o| o.stick_angle),
     ("gear_ratio [-]", |o| o.gear_ratio),

@@ -362,7 +362,8 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
         );
         return Ok(());
     }
-    let rows: [(&str, fn(&Summary) -> String); 10] = [
+    type Row = (&'static str, fn(&Summary) -> String);
+    let rows: [Row; 10] = [
         ("top speed [m/s]", |s| format!("{:.4}", s.v_max)),
         ("final speed [m/s]", |s| format!("{:.6}", s.final_state.v)),
         ("distance [m]", |s| format!("{:.3}", s.final_state.x)),

@@ -330,17 +330,19 @@ impl<P: OdeSystem> Cvode<P> {
         };
         let m = solver.mem.as_raw();
         let ud = solver.data.ptr();
-        // SAFETY (for the calls below): `m` is valid CVODE memory, `ud` outlives it (field
-        // order), and the trampolines are instantiated for this `P`.
+        // SAFETY: valid CVODE memory; the handler is instantiated for this `P` and `ud` outlives the memory (field order).
         solver.check("CVodeSetErrHandlerFn", unsafe {
             sys::CVodeSetErrHandlerFn(m, Some(error_handler::<P>), ud)
         })?;
+        // SAFETY: valid memory, the RHS trampoline for this `P`, and `y`, a live serial vector of length n.
         solver.check("CVodeInit", unsafe {
             sys::CVodeInit(m, Some(rhs_trampoline::<P>), t0, solver.y.as_raw())
         })?;
+        // SAFETY: valid memory; `ud` stays valid until the memory is freed (field order).
         solver.check("CVodeSetUserData", unsafe { sys::CVodeSetUserData(m, ud) })?;
         match &config.tolerances.atol {
             AbsTol::Scalar(a) => {
+                // SAFETY: valid memory; plain values.
                 solver.check("CVodeSStolerances", unsafe {
                     sys::CVodeSStolerances(m, config.tolerances.rtol, *a)
                 })?;
@@ -348,35 +350,43 @@ impl<P: OdeSystem> Cvode<P> {
             AbsTol::Vector(v) => {
                 // CVODE copies the vector, so it can be dropped right after the call.
                 let abstol = NVector::from_slice(v, &solver.ctx)?;
+                // SAFETY: valid memory and a live vector of length n, which CVODE copies.
                 solver.check("CVodeSVtolerances", unsafe {
                     sys::CVodeSVtolerances(m, config.tolerances.rtol, abstol.as_raw())
                 })?;
             }
         }
+        // SAFETY: valid memory, solver and matrix, all owned by `solver` and freed after the memory.
         solver.check("CVodeSetLinearSolver", unsafe {
             sys::CVodeSetLinearSolver(m, solver._linear_solver.as_raw(), solver._matrix.as_raw())
         })?;
         if use_analytic {
+            // SAFETY: valid memory; the Jacobian trampoline is instantiated for this `P`.
             solver.check("CVodeSetJacFn", unsafe {
                 sys::CVodeSetJacFn(m, Some(jac_trampoline::<P>))
             })?;
         }
         if let Some(steps) = config.step.max_steps {
             let steps = c_long::try_from(steps).unwrap_or(c_long::MAX);
+            // SAFETY: valid memory; a plain value.
             solver.check("CVodeSetMaxNumSteps", unsafe {
                 sys::CVodeSetMaxNumSteps(m, steps)
             })?;
         }
         if let Some(h) = config.step.initial_step {
+            // SAFETY: valid memory; a plain value.
             solver.check("CVodeSetInitStep", unsafe { sys::CVodeSetInitStep(m, h) })?;
         }
         if let Some(h) = config.step.min_step {
+            // SAFETY: valid memory; a plain value.
             solver.check("CVodeSetMinStep", unsafe { sys::CVodeSetMinStep(m, h) })?;
         }
         if let Some(h) = config.step.max_step {
+            // SAFETY: valid memory; a plain value.
             solver.check("CVodeSetMaxStep", unsafe { sys::CVodeSetMaxStep(m, h) })?;
         }
         if let Some(q) = config.max_order {
+            // SAFETY: valid memory; a plain value.
             solver.check("CVodeSetMaxOrd", unsafe {
                 sys::CVodeSetMaxOrd(m, q as c_int)
             })?;
@@ -422,9 +432,9 @@ impl<P: OdeSystem> Cvode<P> {
         } else {
             None
         };
-        // SAFETY: valid memory; the trampoline reads `nroots` from the callback data, set
-        // before CVODE can call it.
         self.data.get_mut().nroots = nroots;
+        // SAFETY: valid memory; the trampoline reads `nroots` from the callback data, set
+        // above, before CVODE can call it.
         self.check("CVodeRootInit", unsafe {
             sys::CVodeRootInit(m, nroots as c_int, g)
         })?;
@@ -578,6 +588,8 @@ unsafe extern "C" fn rhs_trampoline<P: OdeSystem>(
     // distinct serial vectors of length n.
     let data = unsafe { &mut *user_data.cast::<CallbackData<P>>() };
     let n = data.n;
+    // SAFETY: CVODE passes serial vectors of length n (the problem's dimension), valid for the
+    // duration of this call.
     let (y, ydot) = unsafe {
         (
             std::slice::from_raw_parts(sys::N_VGetArrayPointer(y), n),
@@ -615,6 +627,8 @@ unsafe extern "C" fn jac_trampoline<P: OdeSystem>(
     // solver, stored column-major with leading dimension n.
     let data = unsafe { &mut *user_data.cast::<CallbackData<P>>() };
     let n = data.n;
+    // SAFETY: serial vectors of length n and the dense matrix's n·n column-major entries, valid
+    // for the duration of this call.
     let (y, fy, entries) = unsafe {
         (
             std::slice::from_raw_parts(sys::N_VGetArrayPointer(y), n),
@@ -639,6 +653,8 @@ unsafe extern "C" fn root_trampoline<P: OdeSystem>(
     // CVodeRootInit.
     let data = unsafe { &mut *user_data.cast::<CallbackData<P>>() };
     let (n, nroots) = (data.n, data.nroots);
+    // SAFETY: `y` is a serial vector of length n and `gout` holds `nroots` values, valid for
+    // the duration of this call.
     let (y, g) = unsafe {
         (
             std::slice::from_raw_parts(sys::N_VGetArrayPointer(y), n),
@@ -664,6 +680,7 @@ unsafe extern "C" fn error_handler<P>(
             if p.is_null() {
                 String::new()
             } else {
+                // SAFETY: non-null strings from CVODE are NUL-terminated and outlive the call.
                 unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
             }
         };

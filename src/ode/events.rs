@@ -155,7 +155,10 @@ impl EventLocator {
         integ: &mut I,
     ) -> Result<Option<Vec<Event>>, SolverError> {
         let t_hi = integ.t();
-        if self.directions.is_empty() || !(t_hi > self.t_lo) {
+        // Nothing to scan without root functions, or when the integrator has not moved past
+        // the last scanned time (t_lo is NaN before `start`: nothing to scan either).
+        let moved = t_hi.partial_cmp(&self.t_lo) == Some(std::cmp::Ordering::Greater);
+        if self.directions.is_empty() || !moved {
             self.t_lo = t_hi;
             return Ok(None);
         }

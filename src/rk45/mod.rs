@@ -92,12 +92,15 @@ impl<P: OdeSystem> Rk45<P> {
         }
         config.tolerances.validate(n)?;
         config.step.validate()?;
-        for (name, v, lo, hi) in [
-            ("safety", config.safety, 0.0, 1.0),
-            ("fac_min", config.fac_min, 0.0, 1.0),
-            ("beta", config.beta, 0.0, 0.2),
+        // (name, value, lower bound, upper bound, whether the lower bound itself is allowed):
+        // β = 0 turns the Lund stabilisation off and is a legitimate choice.
+        for (name, v, lo, hi, lo_ok) in [
+            ("safety", config.safety, 0.0, 1.0, false),
+            ("fac_min", config.fac_min, 0.0, 1.0, false),
+            ("beta", config.beta, 0.0, 0.2, true),
         ] {
-            if !(v.is_finite() && v > lo && v < hi) && !(name == "beta" && v == 0.0) {
+            let above = v > lo || (lo_ok && v == lo);
+            if !(v.is_finite() && above && v < hi) {
                 return Err(SolverError::invalid(
                     name,
                     v,

@@ -67,6 +67,7 @@ static int rhs(sunrealtype t, N_Vector yv, N_Vector dyv, void *ud) {
 
 static int jac(sunrealtype t, N_Vector yv, N_Vector fy, SUNMatrix J, void *ud, N_Vector t1,
                N_Vector t2, N_Vector t3) {
+  (void)fy; (void)t1; (void)t2; (void)t3;
   const Model *m = (const Model *)ud;
   const double *y = N_VGetArrayPointer(yv);
   double mr = ratio(m, seg_angle(&m->seg, t));
@@ -101,6 +102,7 @@ static int jac(sunrealtype t, N_Vector yv, N_Vector fy, SUNMatrix J, void *ud, N
 }
 
 static int roots(sunrealtype t, N_Vector yv, sunrealtype *g, void *ud) {
+  (void)t;
   const Model *m = (const Model *)ud;
   double ww = N_VGetArrayPointer(yv)[1] / (m->mass * m->rt);
   g[0] = ww - m->delta;

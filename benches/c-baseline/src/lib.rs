@@ -28,6 +28,8 @@ unsafe extern "C" {
 /// Run the seed drive in C at `rtol` (atol = rtol), sampling every `output_step` seconds.
 /// `None` if a SUNDIALS call failed.
 #[cfg(has_sundials)]
+// `c_long` is 32 bits on some platforms, 64 here: the conversions are not useless everywhere.
+#[allow(clippy::useless_conversion)]
 pub fn seed_drive(rtol: f64, output_step: f64) -> Option<CRun> {
     let mut run = CRun::default();
     let mut counts: [std::os::raw::c_long; 4] = [0; 4];
