@@ -36,6 +36,14 @@
 
 mod raw;
 
+// SUNDIALS 7 replaced `CVodeSetErrHandlerFn` by `SUNContext_PushErrHandler` and changed the
+// communicator type; `build.rs` emits `sundials_major` so that port has a place to go. Until
+// it exists, say so at compile time rather than fail on a missing symbol.
+#[cfg(sundials_major = "7")]
+compile_error!(
+    "evsim's CVODE wrapper supports SUNDIALS 6 (Debian's 6.4); SUNDIALS 7's error-handler API is not wrapped yet"
+);
+
 use std::any::Any;
 use std::ffi::{CStr, c_void};
 use std::os::raw::{c_char, c_int, c_long};
