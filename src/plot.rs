@@ -130,6 +130,18 @@ fn draw_histories<DB: DrawingBackend>(
     Ok(())
 }
 
+/// Labels for a log axis: 1, 2 and 5 times a power of ten, the rest left blank so the ticks
+/// stay readable however many decades the axis spans.
+fn nice_log_label(v: &f64) -> String {
+    let exponent = v.abs().log10().floor();
+    let mantissa = (v / 10f64.powf(exponent)).round();
+    if [1.0, 2.0, 5.0].contains(&mantissa) && ((v / 10f64.powf(exponent)) - mantissa).abs() < 0.05 {
+        format!("{v:.0e}")
+    } else {
+        String::new()
+    }
+}
+
 /// One line of a log-log diagram: a label and its `(x, y)` points.
 pub type Series = (String, Vec<(f64, f64)>);
 
@@ -181,9 +193,9 @@ fn draw_log_log<DB: DrawingBackend>(
         .configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
-        .x_labels(8)
+        .x_labels(30)
         .y_labels(12)
-        .x_label_formatter(&|v| format!("{v:.0e}"))
+        .x_label_formatter(&nice_log_label)
         .y_label_formatter(&|v| format!("{v:.0e}"))
         .draw()?;
     for (k, (label, points)) in series.iter().enumerate() {
