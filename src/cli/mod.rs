@@ -117,25 +117,18 @@ fn write_with(
     let mut w = BufWriter::new(file);
     f(&mut w)
         .and_then(|_| w.flush().map_err(|e| e.to_string()))
-        .map_err(|e| Failure {
-            code: 1,
-            message: format!("writing {}: {e}", path.display()),
-        })
+        .map_err(|e| internal(format!("writing {}: {e}", path.display())))
 }
 
 fn plot_runs(path: &Path, title: &str, runs: &[(&str, &Simulation)]) -> CliResult {
-    evsim::plot::time_histories(path, title, runs).map_err(|e| Failure {
-        code: 1,
-        message: e.to_string(),
-    })
+    evsim::plot::time_histories(path, title, runs).map_err(internal)
 }
 
-fn solver_failure(err: &SimError, saved: &[&PathBuf]) -> Failure {
-    let reached = err
-        .partial
-        .as_ref()
-        .and_then(|p| p.last())
-        .map(|s| format!("; reached t = {}", s.out.t))
+/// A solver failure: exit code 1 (2 if the solver rejected an option), with the time reached
+/// and the files the partial trajectory went to.
+fn solver_failure(error: &Error, reached: Option<f64>, saved: &[&PathBuf]) -> Failure {
+    let reached = reached
+        .map(|t| format!("; reached t = {t}"))
         .unwrap_or_default();
     let kept = if saved.is_empty() {
         String::new()
@@ -144,9 +137,41 @@ fn solver_failure(err: &SimError, saved: &[&PathBuf]) -> Failure {
         format!("; trajectory so far written to {}", names.join(", "))
     };
     Failure {
-        code: if err.error.is_input_error() { 2 } else { 1 },
-        message: format!("{}{reached}{kept}", err.error),
+        code: if error.is_input_error() { 2 } else { 1 },
+        message: format!("{error}{reached}{kept}"),
     }
+}
+
+/// Simulate, keeping what was computed if the solver fails: the run (complete or partial) and
+/// the failure, or an input error (nothing computed).
+fn run_keeping_partial(
+    scenario: &Scenario,
+    options: &SimOptions,
+) -> Result<(Simulation, Option<Error>), Failure> {
+    match simulate(scenario, options) {
+        Ok(sim) => Ok((sim, None)),
+        Err(SimError {
+            error,
+            partial: Some(partial),
+        }) => Ok((*partial, Some(error))),
+        Err(SimError {
+            error,
+            partial: None,
+        }) => Err(error.into()),
+    }
+}
+
+/// A failure of evsim's own output (plot, JSON): exit code 1.
+fn internal(e: impl std::fmt::Display) -> Failure {
+    Failure {
+        code: 1,
+        message: e.to_string(),
+    }
+}
+
+fn print_json(value: &impl serde::Serialize) -> CliResult {
+    println!("{}", serde_json::to_string_pretty(value).map_err(internal)?);
+    Ok(())
 }
 
 fn simulate_cmd(a: SimulateArgs) -> CliResult {
@@ -155,21 +180,7 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
     let csv_file = a.csv.as_deref().map(create).transpose()?;
     let plot_file = a.plot.as_deref().map(create).transpose()?;
     drop(plot_file); // plotters writes the file itself; creating it checked the path
-    let (sim, error) = match simulate(&scenario, &options) {
-        Ok(sim) => (sim, None),
-        Err(SimError {
-            error,
-            partial: None,
-        }) => return Err(error.into()),
-        Err(
-            err @ SimError {
-                partial: Some(_), ..
-            },
-        ) => {
-            let sim = (**err.partial.as_ref().expect("matched Some")).clone();
-            (sim, Some(err))
-        }
-    };
+    let (sim, error) = run_keeping_partial(&scenario, &options)?;
     let mut saved = Vec::new();
     if let (Some(path), Some(file)) = (&a.csv, csv_file) {
         write_with(path, file, |w| {
@@ -187,51 +198,29 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
     }
     if a.json {
         let summary = Summary::new(&sim, error.as_ref().map(|e| e.to_string()));
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&summary).map_err(|e| Failure {
-                code: 1,
-                message: e.to_string()
-            })?
-        );
+        print_json(&summary)?;
     } else {
         print!("{}", report::human_summary(&scenario, &sim));
     }
     match error {
         None => Ok(()),
-        Some(err) => Err(solver_failure(&err, &saved)),
+        Some(err) => Err(solver_failure(&err, sim.last().map(|x| x.out.t), &saved)),
     }
 }
 
 fn events_cmd(a: EventsArgs) -> CliResult {
     let scenario = load_scenario(&a.scenario)?;
     let options = sim_options(&a.solver)?;
-    let (sim, error) = match simulate(&scenario, &options) {
-        Ok(sim) => (sim, None),
-        Err(SimError {
-            error,
-            partial: None,
-        }) => return Err(error.into()),
-        Err(err) => (
-            (**err.partial.as_ref().expect("partial")).clone(),
-            Some(err),
-        ),
-    };
+    let (sim, error) = run_keeping_partial(&scenario, &options)?;
     if a.json {
         let events = Summary::new(&sim, None).events;
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&events).map_err(|e| Failure {
-                code: 1,
-                message: e.to_string()
-            })?
-        );
+        print_json(&events)?;
     } else {
         print!("{}", report::event_table(&sim));
     }
     match error {
         None => Ok(()),
-        Some(err) => Err(solver_failure(&err, &[])),
+        Some(err) => Err(solver_failure(&err, sim.last().map(|x| x.out.t), &[])),
     }
 }
 
@@ -303,19 +292,10 @@ fn study_cmd(a: StudyArgs) -> CliResult {
             "error (max relative, charge/speed/distance)",
             &study.series(),
         )
-        .map_err(|e| Failure {
-            code: 1,
-            message: e.to_string(),
-        })?;
+        .map_err(internal)?;
     }
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&study).map_err(|e| Failure {
-                code: 1,
-                message: e.to_string()
-            })?
-        );
+        print_json(&study)?;
     } else {
         print!("{}", study.table());
     }
@@ -335,7 +315,10 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
     drop(a.plot.as_deref().map(create).transpose()?);
     let mut runs = Vec::new();
     for s in &scenarios {
-        runs.push(simulate(s, &options).map_err(|e| solver_failure(&e, &[]))?);
+        runs.push(simulate(s, &options).map_err(|e| {
+            let reached = e.partial.as_ref().and_then(|p| p.last()).map(|x| x.out.t);
+            solver_failure(&e.error, reached, &[])
+        })?);
     }
     if let Some(path) = &a.plot {
         let labelled: Vec<(&str, &Simulation)> = scenarios
@@ -353,13 +336,7 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
     }
     let summaries: Vec<Summary> = runs.iter().map(|r| Summary::new(r, None)).collect();
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&summaries).map_err(|e| Failure {
-                code: 1,
-                message: e.to_string()
-            })?
-        );
+        print_json(&summaries)?;
         return Ok(());
     }
     type Row = (&'static str, fn(&Summary) -> String);
@@ -434,21 +411,11 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
             "solver cost against the saturation width, '{}' at rtol {:e}",
             scenario.name, a.rtol
         );
-        evsim::plot::log_log(path, &title, "delta [rad/s]", "RHS evaluations", &series).map_err(
-            |e| Failure {
-                code: 1,
-                message: e.to_string(),
-            },
-        )?;
+        evsim::plot::log_log(path, &title, "delta [rad/s]", "RHS evaluations", &series)
+            .map_err(internal)?;
     }
     if a.json {
-        println!(
-            "{}",
-            serde_json::to_string_pretty(&points).map_err(|e| Failure {
-                code: 1,
-                message: e.to_string()
-            })?
-        );
+        print_json(&points)?;
     } else {
         print!("{}", study::delta_table(&scenario.name, a.rtol, &points));
     }
