@@ -506,6 +506,10 @@ fn drive<I: Integrator<Problem = EvModel>>(
         y: [0.0; N_STATES],
     };
     run.y.copy_from_slice(integ.y());
+    // Grid rows, two boundary rows per segment, and room for a few events: no regrowth.
+    let t_end = segments[segments.len() - 1].t1;
+    let rows = ((t_end - t_start) / options.output_step).ceil() as usize + 2 * segments.len() + 16;
+    run.sim.samples.reserve(rows.min(10_000_000));
     let mut locator = EventLocator::new(
         vec![Direction::Either; 2],
         EventOptions {
