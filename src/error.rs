@@ -65,12 +65,9 @@ impl Error {
 
     /// Whether the user's input is at fault (exit code 2), rather than the solver (1).
     pub fn is_input_error(&self) -> bool {
-        match self {
-            Error::Solver(SolverError::InvalidOption { .. }) => true,
-            Error::Solver(_) => false,
-            Error::Io { .. } => true,
-            _ => true,
-        }
+        // Everything but a failed integration is about what the user gave (files, values,
+        // options); a solver that rejects an option is that too.
+        !matches!(self, Error::Solver(e) if !matches!(e, SolverError::InvalidOption { .. }))
     }
 }
 

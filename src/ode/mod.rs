@@ -293,6 +293,10 @@ pub struct Stats {
 impl Stats {
     /// Add the counters of a later integration piece (after a restart) to these.
     pub fn accumulate(&mut self, later: &Stats) {
+        // The first step size of the whole run is the first piece's.
+        if self.steps == 0 {
+            self.initial_step = later.initial_step;
+        }
         self.steps += later.steps;
         self.error_test_failures += later.error_test_failures;
         self.rhs_evals += later.rhs_evals;
@@ -304,9 +308,6 @@ impl Stats {
         self.root_evals += later.root_evals;
         self.attempted_steps += later.attempted_steps;
         self.restarts += later.restarts;
-        if self.steps == later.steps {
-            self.initial_step = later.initial_step;
-        }
         self.last_step = later.last_step;
         self.current_step = later.current_step;
         self.last_order = later.last_order;
