@@ -6,10 +6,11 @@
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::model::{Boundary, EvModel, N_STATES, Outputs, Segment};
+use crate::model::{Boundary, EvModel, MOMENTUM, N_STATES, Outputs, Segment};
 use crate::ode::events::{Event, EventLocator, EventOptions};
 use crate::ode::{
-    AbsTol, Direction, Integrator, SolverError, Stats, StepControl, StepOutcome, Tolerances,
+    AbsTol, Direction, Integrator, OdeSystem, SolverError, Stats, StepControl, StepOutcome,
+    Tolerances,
 };
 use crate::rk45::{Rk45, Rk45Config};
 use crate::scenario::Scenario;
@@ -542,6 +543,7 @@ fn drive<I: Integrator<Problem = EvModel>>(
         }
         let mut last_event = seg.t0;
         let mut steps = 0u64;
+        let mut accel_prev = acceleration(integ, seg.t0, &run.y)?;
         loop {
             if steps == max_steps {
                 return Err(SolverError::TooManySteps {
@@ -574,6 +576,7 @@ fn drive<I: Integrator<Problem = EvModel>>(
                     locator.start(integ)?;
                     run.sim.stats.restarts += 1;
                     steps = 0;
+                    accel_prev = acceleration(integ, te, &buf)?;
                     continue;
                 }
             }
@@ -581,6 +584,14 @@ fn drive<I: Integrator<Problem = EvModel>>(
             run.grid_until(integ, t, [seg.t0, seg.t1, last_event])?;
             let (v, i) = integ.problem().speed_and_current(t, integ.y());
             run.sim.observe(t, v, i);
+            // A speed maximum inside the step: the grid and the step ends alone would miss the
+            // top by O(h²).
+            integ.dense(t, 1, &mut buf)?;
+            let accel = buf[MOMENTUM];
+            if accel_prev > 0.0 && accel <= 0.0 {
+                locate_top_speed(integ, &mut run)?;
+            }
+            accel_prev = accel;
             if outcome == StepOutcome::StopTime {
                 break;
             }
@@ -594,6 +605,51 @@ fn drive<I: Integrator<Problem = EvModel>>(
     run.event(integ, EventKind::Breakpoint, 0, last.t1, &y);
     run.sim.stats.accumulate(&integ.stats());
     run.sim.stats.root_evals += locator.evals();
+    Ok(())
+}
+
+/// dp11/dt at `(t, y)`, from the model itself (no step has been taken yet).
+fn acceleration<I: Integrator<Problem = EvModel>>(
+    integ: &mut I,
+    t: f64,
+    y: &[f64],
+) -> Result<f64, SolverError> {
+    let mut dy = [0.0; N_STATES];
+    integ
+        .problem_mut()
+        .rhs(t, y, &mut dy)
+        .map_err(|source| SolverError::Callback {
+            what: "right-hand side",
+            t,
+            source,
+        })?;
+    Ok(dy[MOMENTUM])
+}
+
+/// dp11/dt changed sign from + to − in the last step: bisect on the interpolant's derivative
+/// for the maximum, and record the speed there.
+fn locate_top_speed<I: Integrator<Problem = EvModel>>(
+    integ: &mut I,
+    run: &mut Run<'_>,
+) -> Result<(), SolverError> {
+    let mut d = [0.0; N_STATES];
+    let (mut a, mut b) = (integ.last_step_start(), integ.t());
+    integ.dense(a, 1, &mut d)?;
+    if d[MOMENTUM] <= 0.0 {
+        return Ok(()); // the interpolant puts the maximum at the step's start, already observed
+    }
+    while b - a > 4.0 * f64::EPSILON * b.abs().max(1.0) {
+        let mid = 0.5 * (a + b);
+        if mid <= a || mid >= b {
+            break;
+        }
+        integ.dense(mid, 1, &mut d)?;
+        if d[MOMENTUM] > 0.0 { a = mid } else { b = mid }
+    }
+    let t = 0.5 * (a + b);
+    integ.dense(t, 0, &mut d)?;
+    let (v, i) = integ.problem().speed_and_current(t, &d);
+    run.sim.observe(t, v, i);
     Ok(())
 }
 

@@ -164,6 +164,24 @@ fn cvode_and_rk45_agree_on_both_scenarios() {
                 scenario.name
             );
         }
+        // The top speed is located inside a step on each backend's own interpolant.
+        let (va, vb) = (a.top_speed.1, b.top_speed.1);
+        assert!(
+            ((va - vb) / va).abs() < 1e-8,
+            "{}: top speed cvode {va} vs rk45 {vb}",
+            scenario.name
+        );
+        for sim in [&a, &b] {
+            let sampled = sim
+                .samples
+                .iter()
+                .map(|s| s.out.speed)
+                .fold(f64::NEG_INFINITY, f64::max);
+            assert!(
+                sim.top_speed.1 >= sampled,
+                "the located maximum is at least every sample"
+            );
+        }
         let kinds = |s: &Simulation| {
             s.events
                 .iter()

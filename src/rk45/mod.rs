@@ -576,6 +576,11 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
             out.copy_from_slice(&self.y);
             return Ok(());
         }
+        if t == self.t && k == 1 && self.k1_fresh {
+            // The derivative at the step's end is f(t, y) itself, held for FSAL.
+            out.copy_from_slice(&self.k[0]);
+            return Ok(());
+        }
         let (lo, hi) = (self.t_old, self.t);
         if self.h_old == 0.0 || t < lo || t > hi {
             return Err(SolverError::TimeOutOfRange { t, lo, hi });
