@@ -544,6 +544,7 @@ fn drive<I: Integrator<Problem = EvModel>>(
         let mut last_event = seg.t0;
         let mut steps = 0u64;
         let mut accel_prev = acceleration(integ, seg.t0, &run.y)?;
+        let mut v_prev = integ.problem().speed_and_current(seg.t0, &run.y).0;
         loop {
             if steps == max_steps {
                 return Err(SolverError::TooManySteps {
@@ -577,6 +578,7 @@ fn drive<I: Integrator<Problem = EvModel>>(
                     run.sim.stats.restarts += 1;
                     steps = 0;
                     accel_prev = acceleration(integ, te, &buf)?;
+                    v_prev = integ.problem().speed_and_current(te, &buf).0;
                     continue;
                 }
             }
@@ -585,12 +587,22 @@ fn drive<I: Integrator<Problem = EvModel>>(
             let (v, i) = integ.problem().speed_and_current(t, integ.y());
             run.sim.observe(t, v, i);
             // A speed maximum inside the step: the grid and the step ends alone would miss the
-            // top by O(h²).
-            integ.dense(t, 1, &mut buf)?;
-            let accel = buf[MOMENTUM];
+            // top by O(h²). The sign of dp/dt at the step end comes from the model itself (one
+            // RHS, ~10 ns; CVODE's interpolated derivative costs ~25 times that); only when it
+            // turns negative is the interpolant searched.
+            buf.copy_from_slice(integ.y());
+            let accel = acceleration(integ, t, &buf)?;
             if accel_prev > 0.0 && accel <= 0.0 {
-                locate_top_speed(integ, &mut run)?;
+                // Search only where the step's maximum could beat the top speed so far: it is
+                // at most max(v_a, v_b) + h |dv/dt(a)| (creeping speeds turn up and down
+                // without mattering).
+                let h = t - integ.last_step_start();
+                let bound = v.max(v_prev) + h * accel_prev.abs() / integ.problem().params().mass;
+                if bound > run.sim.top_speed.1 {
+                    locate_top_speed(integ, &mut run)?;
+                }
             }
+            v_prev = v;
             accel_prev = accel;
             if outcome == StepOutcome::StopTime {
                 break;

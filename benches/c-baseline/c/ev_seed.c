@@ -6,7 +6,8 @@
  * analytic Jacobian; the same segments with frozen modes; BDF with a dense direct solver,
  * rtol = atol; one internal step at a time up to each segment's stop time; the same output
  * grid through CVodeGetDky; the brake's saturation edges as root functions (CVODE's own root
- * finding) with a restart at each, and the top speed and peak currents tracked at every step.
+ * finding) with a restart at each, the top speed and peak currents tracked at every step, and
+ * the top speed located inside a step where dp11/dt changes sign.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -110,6 +111,34 @@ static int roots(sunrealtype t, N_Vector yv, sunrealtype *g, void *ud) {
   return 0;
 }
 
+/* dp11/dt at (t, y), from the right-hand side (as evsim's driver does at every step end). */
+static double acceleration(Model *m, double t, N_Vector y, N_Vector scratch) {
+  rhs(t, y, scratch, m);
+  return N_VGetArrayPointer(scratch)[1];
+}
+
+/* dp11/dt turned negative in the last step: bisect on the interpolant's derivative for the
+ * speed maximum and observe it there (evsim's `locate_top_speed`). */
+static void observe(const Model *m, double t, const double *y, double *peaks);
+static int locate_top_speed(void *mem, Model *m, N_Vector scratch, double *peaks) {
+  double tcur, hlast;
+  if (CVodeGetCurrentTime(mem, &tcur) || CVodeGetLastStep(mem, &hlast)) return -1;
+  double a = tcur - hlast, b = tcur;
+  double *d = N_VGetArrayPointer(scratch);
+  if (CVodeGetDky(mem, a, 1, scratch)) return -1;
+  if (d[1] <= 0) return 0;
+  while (b - a > 4 * 2.220446049250313e-16 * (fabs(b) > 1 ? fabs(b) : 1)) {
+    double mid = 0.5 * (a + b);
+    if (mid <= a || mid >= b) break;
+    if (CVodeGetDky(mem, mid, 1, scratch)) return -1;
+    if (d[1] > 0) a = mid; else b = mid;
+  }
+  double t = 0.5 * (a + b);
+  if (CVodeGetDky(mem, t, 0, scratch)) return -1;
+  observe(m, t, d, peaks);
+  return 0;
+}
+
 static void observe(const Model *m, double t, const double *y, double *peaks) {
   double mr = ratio(m, seg_angle(&m->seg, t));
   double v = y[1] / m->mass, wm = y[1] / (m->mass * m->rt) / mr;
@@ -195,6 +224,8 @@ int evsim_c_seed_drive(double rtol, double dt, double *final_state, long *counts
     if (CVodeRootInit(mem, m.brakes ? 2 : 0, m.brakes ? roots : NULL)) goto done;
     if (CVodeSetStopTime(mem, s.t1)) goto done;
     if (store(&samples, &nsamples, &cap, s.t0, yd)) goto done;
+    double accel_prev = acceleration(&m, s.t0, y, dky);
+    double v_prev = yd[1] / m.mass;
     for (;;) {
       double t;
       int flag = CVode(mem, s.t1, y, &t, CV_ONE_STEP);
@@ -217,10 +248,23 @@ int evsim_c_seed_drive(double rtol, double dt, double *final_state, long *counts
           steps += ns;
           nfe += nf;
           if (CVodeReInit(mem, t, y) || CVodeSetStopTime(mem, s.t1)) goto done;
+          accel_prev = acceleration(&m, t, y, dky);
+          v_prev = yd[1] / m.mass;
           continue;
         }
       }
       observe(&m, t, yd, peaks);
+      double accel = acceleration(&m, t, y, dky);
+      double v = yd[1] / m.mass;
+      if (accel_prev > 0 && accel <= 0) {
+        double tcur, hlast;
+        CVodeGetCurrentTime(mem, &tcur);
+        CVodeGetLastStep(mem, &hlast);
+        double bound = (v > v_prev ? v : v_prev) + hlast * fabs(accel_prev) / m.mass;
+        if (bound > peaks[0] && locate_top_speed(mem, &m, dky, peaks)) goto done;
+      }
+      accel_prev = accel;
+      v_prev = v;
       if (flag == CV_TSTOP_RETURN) break;
     }
     if (store(&samples, &nsamples, &cap, s.t1, yd)) goto done;
