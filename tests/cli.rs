@@ -45,7 +45,6 @@ fn simulate_prints_a_summary() {
     let out = stdout(&o);
     for needle in [
         "top speed",
-        "10.54",
         "distance",
         "charge drawn",
         "charge regenerated",
@@ -55,6 +54,14 @@ fn simulate_prints_a_summary() {
     ] {
         assert!(out.contains(needle), "missing {needle:?} in\n{out}");
     }
+    // The top speed MODEL.md gives (10.5 m/s), read back from the summary line.
+    let top: f64 = out
+        .lines()
+        .find(|l| l.trim_start().starts_with("top speed"))
+        .and_then(|l| l.split_whitespace().nth(2))
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("no top speed in\n{out}"));
+    assert!((top - 10.55).abs() < 0.01, "top speed {top}");
     assert!(o.stderr.is_empty(), "nothing on stderr: {}", stderr(&o));
 }
 
