@@ -6,8 +6,10 @@
 //! message that says what to install, instead of as a type error deep inside the wrapper.
 
 use std::env;
+#[cfg(feature = "sundials")]
 use std::path::{Path, PathBuf};
 
+#[cfg(feature = "sundials")]
 const INSTALL_HINT: &str = "install the Debian packages with `sudo apt-get install libsundials-dev libclang-dev` \
      (or run `make deps`), point SUNDIALS_INCLUDE_DIR at the headers, \
      or build without the CVODE backend: `cargo build --no-default-features`";
@@ -24,6 +26,7 @@ fn main() {
 }
 
 /// Print one clear message and stop the build.
+#[cfg(feature = "sundials")]
 fn fail(message: &str) -> ! {
     // `cargo::error` shows the message once, at the top of cargo's output; stderr keeps it
     // visible for older cargo versions too.
@@ -33,6 +36,7 @@ fn fail(message: &str) -> ! {
 }
 
 /// Candidate include directories: the override first, then the compiler's defaults.
+#[cfg(feature = "sundials")]
 fn include_dirs() -> Vec<PathBuf> {
     match env::var_os("SUNDIALS_INCLUDE_DIR") {
         Some(dir) => vec![PathBuf::from(dir)],
@@ -43,6 +47,7 @@ fn include_dirs() -> Vec<PathBuf> {
     }
 }
 
+#[cfg(feature = "sundials")]
 fn find_config_header(dirs: &[PathBuf]) -> Option<&Path> {
     dirs.iter()
         .map(PathBuf::as_path)

@@ -2,7 +2,7 @@
 //!
 //! This module and its `raw` submodule are the only places in the crate with `unsafe` code.
 //!
-//! - Every SUNDIALS object has an owner that frees it on every path ([`raw`]).
+//! - Every SUNDIALS object has an owner that frees it on every path (the private `raw` module).
 //! - User callbacks are the [`OdeSystem`]'s methods. They run inside `catch_unwind`: a panic
 //!   is stored, CVODE is told to stop (a negative return), and the panic resumes in the caller
 //!   after CVODE has returned, so no unwinding ever crosses C frames.
