@@ -6,7 +6,7 @@
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::model::{Boundary, EvModel, MOMENTUM, N_STATES, Outputs, Segment};
+use crate::model::{Boundary, CHARGE_DRAWN, EvModel, MOMENTUM, N_STATES, Outputs, Segment};
 use crate::ode::events::{Event, EventLocator, EventOptions};
 use crate::ode::{
     AbsTol, Direction, Integrator, OdeSystem, SolverError, Stats, StepControl, StepOutcome,
@@ -543,8 +543,7 @@ fn drive<I: Integrator<Problem = EvModel>>(
         }
         let mut last_event = seg.t0;
         let mut steps = 0u64;
-        let mut accel_prev = acceleration(integ, seg.t0, &run.y)?;
-        let mut v_prev = integ.problem().speed_and_current(seg.t0, &run.y).0;
+        let (mut v_prev, _, mut accel_prev) = step_end(integ, seg.t0, &run.y)?;
         loop {
             if steps == max_steps {
                 return Err(SolverError::TooManySteps {
@@ -577,21 +576,19 @@ fn drive<I: Integrator<Problem = EvModel>>(
                     locator.start(integ)?;
                     run.sim.stats.restarts += 1;
                     steps = 0;
-                    accel_prev = acceleration(integ, te, &buf)?;
-                    v_prev = integ.problem().speed_and_current(te, &buf).0;
+                    (v_prev, _, accel_prev) = step_end(integ, te, &buf)?;
                     continue;
                 }
             }
             let t = integ.t();
             run.grid_until(integ, t, [seg.t0, seg.t1, last_event])?;
-            let (v, i) = integ.problem().speed_and_current(t, integ.y());
+            buf.copy_from_slice(integ.y());
+            let (v, i, accel) = step_end(integ, t, &buf)?;
             run.sim.observe(t, v, i);
             // A speed maximum inside the step: the grid and the step ends alone would miss the
-            // top by O(h²). The sign of dp/dt at the step end comes from the model itself (one
-            // RHS, ~10 ns; CVODE's interpolated derivative costs ~25 times that); only when it
-            // turns negative is the interpolant searched.
-            buf.copy_from_slice(integ.y());
-            let accel = acceleration(integ, t, &buf)?;
+            // top by O(h²). The sign of dp/dt at the step end comes from the model itself (the
+            // same RHS that gave the current; CVODE's interpolated derivative costs ~25 times
+            // that); only when it turns negative is the interpolant searched.
             if accel_prev > 0.0 && accel <= 0.0 {
                 // Search only where the step's maximum could beat the top speed so far: it is
                 // at most max(v_a, v_b) + h |dv/dt(a)| (creeping speeds turn up and down
@@ -620,22 +617,23 @@ fn drive<I: Integrator<Problem = EvModel>>(
     Ok(())
 }
 
-/// dp11/dt at `(t, y)`, from the model itself (no step has been taken yet).
-fn acceleration<I: Integrator<Problem = EvModel>>(
+/// Speed, motor current and dp11/dt at `(t, y)` from one evaluation of the model's right-hand
+/// side (dq1/dt is the motor current).
+fn step_end<I: Integrator<Problem = EvModel>>(
     integ: &mut I,
     t: f64,
     y: &[f64],
-) -> Result<f64, SolverError> {
+) -> Result<(f64, f64, f64), SolverError> {
     let mut dy = [0.0; N_STATES];
-    integ
-        .problem_mut()
+    let model = integ.problem_mut();
+    model
         .rhs(t, y, &mut dy)
         .map_err(|source| SolverError::Callback {
             what: "right-hand side",
             t,
             source,
         })?;
-    Ok(dy[MOMENTUM])
+    Ok((model.speed(y), dy[CHARGE_DRAWN], dy[MOMENTUM]))
 }
 
 /// dp11/dt changed sign from + to − in the last step: bisect on the interpolant's derivative

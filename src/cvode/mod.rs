@@ -243,7 +243,6 @@ pub struct Cvode<P: OdeSystem> {
     t: f64,
     t_start: f64,
     tstop: Option<f64>,
-    max_steps: Option<u64>,
 }
 
 impl<P: OdeSystem> Cvode<P> {
@@ -334,7 +333,6 @@ impl<P: OdeSystem> Cvode<P> {
             t: t0,
             t_start: t0,
             tstop: None,
-            max_steps: config.step.max_steps,
         };
         let m = solver.mem.as_raw();
         let ud = solver.data.ptr();
@@ -884,10 +882,5 @@ impl<P: OdeSystem> Cvode<P> {
         // SAFETY: valid memory; the getter only reads it.
         unsafe { sys::CVodeGetCurrentTime(self.mem.as_raw(), &mut tcur) };
         tcur
-    }
-
-    /// The step budget per call given at construction (`None`: CVODE's default of 500).
-    pub fn max_steps(&self) -> Option<u64> {
-        self.max_steps
     }
 }

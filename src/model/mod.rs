@@ -298,9 +298,14 @@ impl EvModel {
         }
     }
 
-    /// Vehicle speed and motor current at `(t, y)`: what the simulation tracks at every step.
+    /// Vehicle speed p11 / M, m/s.
+    pub fn speed(&self, y: &[f64]) -> f64 {
+        y[MOMENTUM] * self.inv.mass
+    }
+
+    /// Vehicle speed and motor current at `(t, y)`.
     pub fn speed_and_current(&self, t: f64, y: &[f64]) -> (f64, f64) {
-        (y[MOMENTUM] * self.inv.mass, self.point(t, y).current)
+        (self.speed(y), self.point(t, y).current)
     }
 
     /// Every output at `(t, y)` on the current segment.
