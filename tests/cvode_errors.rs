@@ -87,7 +87,7 @@ fn run_to(s: &mut Cvode<Faulty>, t: f64) -> Result<(f64, evsim::cvode::Outcome),
 fn a_recoverable_failure_that_persists_ends_in_cvodes_error_with_the_time() {
     let mut s = solver(Fault::Recoverable);
     let err = run_to(&mut s, 1.0).unwrap_err();
-    let SolverError::Cvode(f) = &err else {
+    let SolverError::Backend(f) = &err else {
         panic!("{err}")
     };
     assert_eq!(f.function, "CVode");
@@ -117,7 +117,7 @@ fn a_transient_recoverable_failure_is_retried_and_the_run_succeeds() {
 fn a_fatal_failure_stops_at_once_with_cvodes_flag() {
     let mut s = solver(Fault::Fatal);
     let err = run_to(&mut s, 1.0).unwrap_err();
-    let SolverError::Cvode(f) = &err else {
+    let SolverError::Backend(f) = &err else {
         panic!("{err}")
     };
     assert_eq!(f.flag_name, "CV_RHSFUNC_FAIL");
@@ -129,7 +129,7 @@ fn a_fatal_failure_stops_at_once_with_cvodes_flag() {
 fn a_nan_derivative_is_reported_with_the_time() {
     let mut s = solver(Fault::NaN);
     let err = run_to(&mut s, 1.0).unwrap_err();
-    let SolverError::Cvode(f) = &err else {
+    let SolverError::Backend(f) = &err else {
         panic!("{err}")
     };
     assert!(f.message.contains("non-finite"), "{}", f.message);
@@ -167,7 +167,7 @@ fn a_solver_dropped_in_the_middle_of_a_run_frees_everything() {
         let mut s = Cvode::new(Decay { lambda: 3.0 }, 0.0, &[1.0], &cfg).unwrap();
         s.set_stop_time(10.0).unwrap();
         for _ in 0..7 {
-            assert_eq!(s.step().unwrap(), StepOutcome::Reached);
+            assert_eq!(s.step().unwrap(), StepOutcome::Step);
         }
         drop(s); // mid-run: CVODE memory, solver, matrix, vectors and context all freed
     }

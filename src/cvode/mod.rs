@@ -45,6 +45,7 @@ compile_error!(
 );
 
 use std::any::Any;
+use std::cell::UnsafeCell;
 use std::ffi::{CStr, c_void};
 use std::os::raw::{c_char, c_int, c_long};
 use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
@@ -55,9 +56,10 @@ use sundials_sys as sys;
 
 pub use crate::ode::Direction as RootDirection;
 use crate::ode::{
-    AbsTol, CallbackError, CallbackResult, CvodeFailure, Integrator, OdeSystem, SolverError, Stats,
+    AbsTol, BackendFailure, CallbackError, CallbackResult, Integrator, OdeSystem, SolverError, Stats,
     StepControl, StepOutcome, Tolerances,
 };
+use crate::ode::events::Event;
 use raw::{Context, CvodeMem, DenseMatrix, LinearSolver, NVector};
 
 /// Linear multistep method.
@@ -80,15 +82,6 @@ pub enum JacobianSource {
     DifferenceQuotient,
 }
 
-/// A root found by CVODE's own root finding.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct RootHit {
-    /// Which root function.
-    pub index: usize,
-    /// Whether it was increasing (`+1` in `CVodeGetRootInfo`) or decreasing (`-1`).
-    pub direction: RootDirection,
-}
-
 /// CVODE's stepping mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Task {
@@ -99,14 +92,15 @@ pub enum Task {
 }
 
 /// How a call to [`Cvode::solve`] ended.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum Outcome {
     /// The output time was reached (`Normal`) or one step taken (`OneStep`).
     Reached,
     /// The stop time was reached exactly.
     StopTime,
-    /// One or more root functions crossed zero; the time returned is the root.
-    Roots(Vec<RootHit>),
+    /// One or more root functions crossed zero; the time returned is the root. Each crossing
+    /// is the same [`Event`] the driver's event locator reports.
+    Roots(Vec<Event>),
 }
 
 /// Options for [`Cvode::new`]. `Default` is BDF, the analytic Jacobian when the problem has
@@ -237,7 +231,13 @@ pub struct Cvode<P: OdeSystem> {
     _linear_solver: LinearSolver,
     _matrix: DenseMatrix,
     y: NVector,
-    scratch: NVector,
+    /// Output vector of `CVodeGetDky`, written through `&self` (see `dense`).
+    scratch: UnsafeCell<NVector>,
+    /// f(t, y) at the current point once [`Integrator::derivative`] evaluated it.
+    f_now: Vec<f64>,
+    f_now_valid: bool,
+    /// Right-hand-side evaluations made outside CVODE (by `derivative`).
+    extra_rhs_evals: u64,
     ctx: Context,
     data: DataBox<P>,
     t: f64,
@@ -327,7 +327,10 @@ impl<P: OdeSystem> Cvode<P> {
             _linear_solver: linear_solver,
             _matrix: matrix,
             y,
-            scratch,
+            scratch: UnsafeCell::new(scratch),
+            f_now: vec![0.0; n],
+            f_now_valid: false,
+            extra_rhs_evals: 0,
             ctx,
             data,
             t: t0,
@@ -506,18 +509,19 @@ impl<P: OdeSystem> Cvode<P> {
         }
         let flag = self.check("CVode", flag)?;
         self.t = tret;
+        self.f_now_valid = false;
         let outcome = match flag {
             sys::CV_TSTOP_RETURN => {
                 self.tstop = None;
                 Outcome::StopTime
             }
-            sys::CV_ROOT_RETURN => Outcome::Roots(self.root_info()?),
+            sys::CV_ROOT_RETURN => Outcome::Roots(self.root_info(tret)?),
             _ => Outcome::Reached,
         };
         Ok((tret, outcome))
     }
 
-    fn root_info(&mut self) -> Result<Vec<RootHit>, SolverError> {
+    fn root_info(&mut self, t: f64) -> Result<Vec<Event>, SolverError> {
         let nroots = self.data.get().nroots;
         let mut info: Vec<c_int> = vec![0; nroots];
         // SAFETY: `info` has room for the `nroots` flags CVODE writes.
@@ -528,7 +532,8 @@ impl<P: OdeSystem> Cvode<P> {
             .iter()
             .enumerate()
             .filter(|(_, v)| **v != 0)
-            .map(|(index, v)| RootHit {
+            .map(|(index, v)| Event {
+                t,
                 index,
                 direction: if *v > 0 {
                     RootDirection::Increasing
@@ -570,7 +575,8 @@ impl<P: OdeSystem> Cvode<P> {
             }
             message.push_str(&format!("{what} at t = {tc}: {err}"));
         }
-        Err(SolverError::Cvode(CvodeFailure {
+        Err(SolverError::Backend(BackendFailure {
+            backend: "cvode",
             function,
             flag,
             flag_name: raw::flag_name(flag),
@@ -741,6 +747,8 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         self.t = t0;
         self.t_start = t0;
         self.tstop = None;
+        self.f_now_valid = false;
+        self.extra_rhs_evals = 0;
         Ok(())
     }
 
@@ -761,7 +769,8 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         let tout = self.tstop.unwrap_or(self.t + self.t.abs().max(1.0));
         match self.solve_in_place(tout, Task::OneStep)? {
             (_, Outcome::StopTime) => Ok(StepOutcome::StopTime),
-            _ => Ok(StepOutcome::Reached),
+            (_, Outcome::Roots(events)) => Ok(StepOutcome::Events(events)),
+            (_, Outcome::Reached) => Ok(StepOutcome::Step),
         }
     }
 
@@ -776,31 +785,67 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         loop {
             match self.solve(tout, y_out, Task::Normal)? {
                 (t, Outcome::StopTime) => return Ok((t, StepOutcome::StopTime)),
-                (t, Outcome::Reached) => return Ok((t, StepOutcome::Reached)),
+                (t, Outcome::Reached) => return Ok((t, StepOutcome::Step)),
                 // Native roots are reported through `solve`; here they are only waypoints.
                 (_, Outcome::Roots(_)) => continue,
             }
         }
     }
 
-    fn dense(&mut self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
+    fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
         if out.len() != self.data.get().n {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
-        // SAFETY: valid memory and scratch vector of length n.
-        let flag =
-            unsafe { sys::CVodeGetDky(self.mem.as_raw(), t, k as c_int, self.scratch.as_raw()) };
-        if flag == sys::CV_BAD_T {
-            self.data.get_mut().message.clear();
+        // CVodeGetDky's own range test, made here so that CVODE never calls the error handler
+        // (which writes the callback data) while a caller may hold `&self.problem()`.
+        let (mut tcur, mut hu) = (self.t, 0.0);
+        // SAFETY: valid memory; the getters only read it.
+        unsafe {
+            sys::CVodeGetCurrentTime(self.mem.as_raw(), &mut tcur);
+            sys::CVodeGetLastStep(self.mem.as_raw(), &mut hu);
+        }
+        let fuzz = 100.0 * f64::EPSILON * (tcur.abs() + hu.abs());
+        let (lo, hi) = (tcur - hu.abs() - fuzz, tcur + fuzz);
+        if !(t >= lo && t <= hi) || k > 5 {
             return Err(SolverError::TimeOutOfRange {
                 t,
                 lo: self.last_step_start(),
                 hi: self.t,
             });
         }
-        self.check("CVodeGetDky", flag)?;
-        out.copy_from_slice(self.scratch.as_slice());
+        // SAFETY: `scratch` is private to this method: no reference into its data outlives a
+        // call, and `Cvode` is not `Sync`, so no other call runs concurrently.
+        let scratch = unsafe { &*self.scratch.get() };
+        // SAFETY: valid memory and a scratch vector of length n; `t` and `k` are in range
+        // (checked above), so CVODE neither fails nor calls the error handler.
+        let flag = unsafe { sys::CVodeGetDky(self.mem.as_raw(), t, k as c_int, scratch.as_raw()) };
+        if flag < 0 {
+            return Err(SolverError::TimeOutOfRange {
+                t,
+                lo: self.last_step_start(),
+                hi: self.t,
+            });
+        }
+        out.copy_from_slice(scratch.as_slice());
         Ok(())
+    }
+
+    fn derivative(&mut self) -> Result<&[f64], SolverError> {
+        if !self.f_now_valid {
+            let t = self.t;
+            let data = self.data.get_mut();
+            let y = self.y.as_slice();
+            self.extra_rhs_evals += 1;
+            data.problem
+                .rhs(t, y, &mut self.f_now)
+                .map_err(|source| SolverError::Callback {
+                    what: "right-hand side",
+                    t,
+                    source,
+                })?;
+            self.f_now_valid = true;
+        }
+        Ok(&self.f_now)
     }
 
     fn last_step_start(&self) -> f64 {
@@ -855,7 +900,7 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         Stats {
             steps: count(nst),
             error_test_failures: count(netf),
-            rhs_evals: count(nfe),
+            rhs_evals: count(nfe) + self.extra_rhs_evals,
             ls_rhs_evals: count(nfels),
             jac_evals: count(nje),
             ls_setups: count(nsetups),

@@ -8,7 +8,7 @@ use std::ptr::{self, NonNull};
 
 use sundials_sys as sys;
 
-use crate::ode::{CvodeFailure, SolverError};
+use crate::ode::{BackendFailure, SolverError};
 
 // `CVodeGetReturnFlagName` returns a string allocated with C `malloc`.
 unsafe extern "C" {
@@ -32,7 +32,8 @@ pub(crate) fn flag_name(flag: i32) -> String {
 
 /// A failure of a call that returned NULL instead of an object.
 pub(crate) fn allocation_failure(function: &'static str) -> SolverError {
-    SolverError::Cvode(CvodeFailure {
+    SolverError::Backend(BackendFailure {
+        backend: "cvode",
         function,
         flag: sys::CV_MEM_FAIL,
         flag_name: "CV_MEM_FAIL".into(),

@@ -13,6 +13,15 @@ use crate::ode::{
 };
 use tableau::{A, C, D, E};
 
+use std::cell::RefCell;
+
+/// Hairer's `RCONT` for the last accepted step, and whether it is up to date.
+#[derive(Debug, Clone)]
+struct DenseCache {
+    rcont: [Vec<f64>; 5],
+    ready: bool,
+}
+
 /// Options for [`Rk45::new`]; `Default` is Hairer's.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rk45Config {
@@ -58,9 +67,9 @@ pub struct Rk45<P: OdeSystem> {
     y_stage: Vec<f64>,
     y_new: Vec<f64>,
     y_err: Vec<f64>,
-    /// Dense-output coefficients of the last accepted step (Hairer's `RCONT`).
-    rcont: [Vec<f64>; 5],
-    dense_ready: bool,
+    /// Dense-output coefficients of the last accepted step (Hairer's `RCONT`), computed on
+    /// the first request through `&self` (most steps are never interpolated).
+    dense: RefCell<DenseCache>,
     last_stage_failure: Option<(f64, CallbackError)>,
     /// Absolute tolerance per component.
     atol: Vec<f64>,
@@ -126,8 +135,10 @@ impl<P: OdeSystem> Rk45<P> {
             y_stage: zeros(),
             y_new: zeros(),
             y_err: zeros(),
-            rcont: std::array::from_fn(|_| zeros()),
-            dense_ready: false,
+            dense: RefCell::new(DenseCache {
+                rcont: std::array::from_fn(|_| zeros()),
+                ready: false,
+            }),
             last_stage_failure: None,
             atol: (0..n).map(|i| config.tolerances.atol.get(i)).collect(),
             t_old: t0,
@@ -340,14 +351,11 @@ impl<P: OdeSystem> Rk45<P> {
     /// request: most steps are never interpolated. After the accepted step's FSAL swap the
     /// step's data is still in place until the next step: `y_new` holds the old y, `k[6]` the
     /// old f(t, y), `k[0]` the new one, `k[2..6]` the stages.
-    fn ensure_dense_output(&mut self) {
-        if self.dense_ready {
-            return;
-        }
+    fn fill_dense_output(&self, cache: &mut DenseCache) {
         let h = self.h_old;
         let (y_old, y1) = (&self.y_new, &self.y);
         let (k1_old, k7) = (&self.k[6], &self.k[0]);
-        let [r0, r1, r2, r3, r4] = &mut self.rcont;
+        let [r0, r1, r2, r3, r4] = &mut cache.rcont;
         r0.copy_from_slice(y_old);
         for i in 0..self.n {
             let ydiff = y1[i] - y_old[i];
@@ -370,7 +378,11 @@ impl<P: OdeSystem> Rk45<P> {
                 }
             }
         }
-        self.dense_ready = true;
+        cache.ready = true;
+    }
+
+    fn invalidate_dense_output(&mut self) {
+        self.dense.get_mut().ready = false;
     }
 }
 
@@ -461,7 +473,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         // Attempts overwrite the stages the lazy dense output needs: until a step is accepted
         // there is no interval to interpolate on.
         self.h_old = 0.0;
-        self.dense_ready = false;
+        self.invalidate_dense_output();
         let mut last_failure: Option<(f64, CallbackError)> = None;
         loop {
             let mut h = self.h;
@@ -502,7 +514,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
                 self.fac_old = err.max(1e-4);
                 self.stats.steps += 1;
                 self.stiffness_test(h);
-                self.dense_ready = false;
+                self.invalidate_dense_output();
                 self.k.swap(0, 6);
                 std::mem::swap(&mut self.y, &mut self.y_new);
                 self.t_old = self.t;
@@ -530,7 +542,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
                     self.tstop = None;
                     return Ok(StepOutcome::StopTime);
                 }
-                return Ok(StepOutcome::Reached);
+                return Ok(StepOutcome::Step);
             }
             self.h = h / facc1.min(fac11 / safe);
             self.reject = true;
@@ -565,10 +577,10 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
             }
         }
         self.dense(tout, 0, y_out)?;
-        Ok((tout, StepOutcome::Reached))
+        Ok((tout, StepOutcome::Step))
     }
 
-    fn dense(&mut self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
+    fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
         if out.len() != self.n {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
@@ -585,11 +597,14 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         if self.h_old == 0.0 || t < lo || t > hi {
             return Err(SolverError::TimeOutOfRange { t, lo, hi });
         }
-        self.ensure_dense_output();
+        let mut cache = self.dense.borrow_mut();
+        if !cache.ready {
+            self.fill_dense_output(&mut cache);
+        }
         let h = self.h_old;
         let s = (t - self.t_old) / h;
         let s1 = 1.0 - s;
-        let r = &self.rcont;
+        let r = &cache.rcont;
         match k {
             0 => {
                 for i in 0..self.n {
@@ -618,6 +633,15 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
             }
         }
         Ok(())
+    }
+
+    fn derivative(&mut self) -> Result<&[f64], SolverError> {
+        // After an accepted step k[0] is f at the step's end (FSAL); before the first step of
+        // a start it is evaluated here, as the step would.
+        if !self.k1_fresh {
+            self.start()?;
+        }
+        Ok(&self.k[0])
     }
 
     fn last_step_start(&self) -> f64 {

@@ -1,0 +1,145 @@
+//! The problem: a right-hand side and its optional capabilities, and the callback result type.
+
+use nalgebra::DMatrixViewMut;
+
+/// Why a user callback (right-hand side, Jacobian, roots) could not be evaluated.
+///
+/// A [`CallbackError::Recoverable`] failure asks the integrator to retry with a smaller step
+/// (CVODE's positive return value); a [`CallbackError::Fatal`] one stops the integration.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[non_exhaustive]
+pub enum CallbackError {
+    /// The step was too large for the callback (for example it left the model's domain).
+    #[error("recoverable callback failure: {0}")]
+    Recoverable(String),
+    /// The callback cannot go on at all.
+    #[error("callback failure: {0}")]
+    Fatal(String),
+}
+
+/// Result type of user callbacks.
+pub type CallbackResult = Result<(), CallbackError>;
+
+/// An ordinary differential equation `y' = f(t, y)`, with optional capabilities.
+///
+/// Default methods say "not provided": a problem without an analytic Jacobian gets CVODE's
+/// difference quotients, a problem without roots gets no events.
+pub trait OdeSystem {
+    /// Number of states.
+    fn dim(&self) -> usize;
+
+    /// The right-hand side: write `f(t, y)` into `dydt`.
+    fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> CallbackResult;
+
+    /// Whether [`OdeSystem::jacobian`] is implemented.
+    fn has_jacobian(&self) -> bool {
+        false
+    }
+
+    /// The Jacobian ∂f/∂y at `(t, y)` into `jac` (column-major, zeroed before the call).
+    /// `fy` is `f(t, y)`, already computed by the integrator.
+    fn jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        jac: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        let _ = (t, y, fy, jac);
+        Err(CallbackError::Fatal(
+            "this problem has no analytic Jacobian".into(),
+        ))
+    }
+
+    /// Whether [`OdeSystem::time_derivative`] is implemented.
+    fn has_time_derivative(&self) -> bool {
+        false
+    }
+
+    /// The explicit time derivative ∂f/∂t at `(t, y)` into `dfdt` (zeroed before the call),
+    /// for methods that need it (Rosenbrock) on non-autonomous problems. `fy` is `f(t, y)`.
+    /// Without it such a method uses a difference quotient in `t`.
+    fn time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
+        let _ = (t, y, fy, dfdt);
+        Err(CallbackError::Fatal(
+            "this problem has no analytic time derivative".into(),
+        ))
+    }
+
+    /// Number of root functions.
+    fn num_roots(&self) -> usize {
+        0
+    }
+
+    /// Root functions `g(t, y)` into `g` (length [`OdeSystem::num_roots`]).
+    fn roots(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
+        let _ = (t, y, g);
+        Ok(())
+    }
+}
+
+impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
+    fn dim(&self) -> usize {
+        (**self).dim()
+    }
+    fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> CallbackResult {
+        (**self).rhs(t, y, dydt)
+    }
+    fn has_jacobian(&self) -> bool {
+        (**self).has_jacobian()
+    }
+    fn jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        jac: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        (**self).jacobian(t, y, fy, jac)
+    }
+    fn has_time_derivative(&self) -> bool {
+        (**self).has_time_derivative()
+    }
+    fn time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
+        (**self).time_derivative(t, y, fy, dfdt)
+    }
+    fn num_roots(&self) -> usize {
+        (**self).num_roots()
+    }
+    fn roots(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
+        (**self).roots(t, y, g)
+    }
+}
+
+/// Which crossings of a root function count, or which way one went.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Direction {
+    /// Both directions (as a filter).
+    #[default]
+    Either,
+    /// From negative to positive.
+    Increasing,
+    /// From positive to negative.
+    Decreasing,
+}
+
+impl Direction {
+    /// Whether a crossing going `way` passes this filter.
+    pub fn accepts(self, way: Direction) -> bool {
+        self == Direction::Either || self == way
+    }
+}
+
