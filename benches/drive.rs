@@ -8,7 +8,8 @@ use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use evsim::model::{EvModel, MOMENTUM, N_STATES, StickProfile};
 use evsim::ode::OdeSystem;
 use evsim::scenario::Scenario;
-use evsim::sim::{Jacobian, SimOptions, SolverKind, simulate};
+use evsim::ode::JacobianSource as Jacobian;
+use evsim::sim::{CvodeSettings, SimOptions, SolverKind, simulate};
 
 /// (label, solver, Jacobian) for every backend configuration this build has.
 fn backends() -> Vec<(&'static str, SolverKind, Jacobian)> {
@@ -33,7 +34,10 @@ fn drives(c: &mut Criterion) {
                 let options = SimOptions {
                     solver,
                     rtol,
-                    jacobian,
+                    cvode: CvodeSettings {
+                        jacobian,
+                        ..CvodeSettings::default()
+                    },
                     ..SimOptions::default()
                 };
                 group.bench_with_input(
@@ -77,7 +81,10 @@ fn horizon(c: &mut Criterion) {
             let options = SimOptions {
                 solver,
                 rtol: 1e-8,
-                jacobian,
+                cvode: CvodeSettings {
+                    jacobian,
+                    ..CvodeSettings::default()
+                },
                 ..SimOptions::default()
             };
             group.bench_with_input(BenchmarkId::new(label, cycles), &options, |b, o| {

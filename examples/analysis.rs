@@ -143,13 +143,13 @@ fn document(figures: &Path) -> String {
          wheels drive the motor: the current reverses, peaking at {} A into the battery at t = {} s,\n\
          and {} C flow back — {:.0} % of the {} C drawn while accelerating. Over the whole drive\n\
          the battery gives {} C net ({} J), and the car covers {} m.\n",
-        sig(seed.peak_motor_current.1, 4),
+        sig(seed.peak_motor_current.value, 4),
         sig(at(&seed, 2.0, true).wheel_torque, 4),
         sig(at(&seed, 12.0, false).speed, 4),
-        sig(seed.top_speed.1, 4),
-        sig(seed.top_speed.0, 3),
-        sig(seed.peak_charging_current.1, 4),
-        sig(seed.peak_charging_current.0, 4),
+        sig(seed.top_speed.value, 4),
+        sig(seed.top_speed.t, 3),
+        sig(seed.peak_charging_current.value, 4),
+        sig(seed.peak_charging_current.t, 4),
         sig(at(&seed, 50.0, false).charge_regenerated, 4),
         100.0 * at(&seed, 50.0, false).charge_regenerated / at(&seed, 40.0, false).charge_drawn,
         sig(at(&seed, 40.0, false).charge_drawn, 4),
@@ -372,7 +372,7 @@ fn document(figures: &Path) -> String {
 
     // (f) current limit.
     let accel =
-        p.torque_constant * seed.peak_motor_current.1 / p.ratio_min / p.tire_radius / p.mass;
+        p.torque_constant * seed.peak_motor_current.value / p.ratio_min / p.tire_radius / p.mass;
     // The current decays as the back-EMF catches up, with the mechanical time constant at m_min.
     let tau =
         p.mass * (p.tire_radius * p.ratio_min).powi(2) * p.resistance() / p.torque_constant.powi(2);
@@ -393,9 +393,9 @@ fn document(figures: &Path) -> String {
          downshift peaks at {} A. A real controller limits both. **Fix:** saturate the current at the\n\
          controller's limit (a modulated source in place of the direct connection), or keep the armature\n\
          inductance the case study neglects, which at least bounds di/dt; not offered as a variant.\n",
-        sig(seed.peak_motor_current.1, 4),
+        sig(seed.peak_motor_current.value, 4),
         sig(
-            p.torque_constant * seed.peak_motor_current.1 / p.ratio_min,
+            p.torque_constant * seed.peak_motor_current.value / p.ratio_min,
             4
         ),
         sig(accel, 3),
@@ -403,7 +403,7 @@ fn document(figures: &Path) -> String {
         sig(1e3 * tau, 3),
         sig(v21.speed, 3),
         sig(v21.motor_current, 3),
-        sig(seed.peak_charging_current.1, 4),
+        sig(seed.peak_charging_current.value, 4),
     );
 
     let _ = writeln!(

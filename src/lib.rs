@@ -32,7 +32,7 @@
 //! let run = simulate(&Scenario::seed(), &options)?;
 //!
 //! let end = run.last().unwrap().out;
-//! println!("top speed {:.3} m/s at t = {:.1} s", run.top_speed.1, run.top_speed.0);
+//! println!("top speed {:.3} m/s at t = {:.1} s", run.top_speed.value, run.top_speed.t);
 //! println!("at {} s: v = {:.4} m/s, battery {:.2} C", end.t, end.speed, end.battery_charge);
 //! assert!((end.speed - 0.1349).abs() < 1e-3);             // creeping against the brakes
 //! assert!((end.net_charge_drawn - 411.05).abs() < 0.01);  // coulombs drawn overall

@@ -171,21 +171,21 @@ impl Summary {
                 v: o.speed,
                 x: o.distance,
             },
-            v_max: sim.top_speed.1.max(0.0),
-            t_v_max: sim.top_speed.0,
+            v_max: sim.top_speed.value.max(0.0),
+            t_v_max: sim.top_speed.t,
             charge_drawn: o.charge_drawn,
             charge_regenerated: o.charge_regenerated,
             net_charge_drawn: o.net_charge_drawn,
             energy_battery: o.energy_battery,
-            peak_motor_current: sim.peak_motor_current.1.max(0.0),
-            peak_charging_current: sim.peak_charging_current.1.max(0.0),
+            peak_motor_current: sim.peak_motor_current.value.max(0.0),
+            peak_charging_current: sim.peak_charging_current.value.max(0.0),
             events: sim
                 .events
                 .iter()
                 .map(|e| EventSummary {
                     kind: e.kind,
                     t: e.t,
-                    edge: (e.edge != 0).then_some(e.edge),
+                    edge: e.edge.map(crate::model::BandEdge::sign),
                 })
                 .collect(),
             stats: sim.stats.clone(),
@@ -226,7 +226,7 @@ pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
     row(
         &mut s,
         "top speed",
-        format!("{:.4} m/s at t = {:.2} s", sim.top_speed.1, sim.top_speed.0),
+        format!("{:.4} m/s at t = {:.2} s", sim.top_speed.value, sim.top_speed.t),
     );
     row(
         &mut s,
@@ -264,10 +264,10 @@ pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
         "peak currents",
         format!(
             "{:.2} A drawn at t = {:.2} s, {:.2} A charging at t = {:.2} s",
-            sim.peak_motor_current.1,
-            sim.peak_motor_current.0,
-            sim.peak_charging_current.1,
-            sim.peak_charging_current.0
+            sim.peak_motor_current.value,
+            sim.peak_motor_current.t,
+            sim.peak_charging_current.value,
+            sim.peak_charging_current.t
         ),
     );
     row(
@@ -310,9 +310,9 @@ pub fn event_table(sim: &Simulation) -> String {
     );
     for e in &sim.events {
         let edge = match e.edge {
-            1 => "+delta",
-            -1 => "-delta",
-            _ => "",
+            Some(crate::model::BandEdge::Upper) => "+delta",
+            Some(crate::model::BandEdge::Lower) => "-delta",
+            None => "",
         };
         let _ = writeln!(
             s,

@@ -16,7 +16,8 @@ use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::scenario::Scenario;
-use crate::sim::{Jacobian, SimOptions, Simulation, SolverKind, simulate};
+use crate::ode::JacobianSource;
+use crate::sim::{CvodeSettings, SimOptions, Simulation, SolverKind, simulate};
 
 /// Options of a study.
 #[derive(Debug, Clone, PartialEq)]
@@ -36,7 +37,7 @@ pub struct StudyOptions {
     /// Tolerance of the reference run.
     pub reference_rtol: f64,
     /// CVODE's Jacobian.
-    pub jacobian: Jacobian,
+    pub jacobian: JacobianSource,
     /// Output grid spacing, s (the rows the error is measured on).
     pub output_step: f64,
 }
@@ -44,17 +45,14 @@ pub struct StudyOptions {
 impl Default for StudyOptions {
     fn default() -> Self {
         StudyOptions {
-            solvers: [SolverKind::Cvode, SolverKind::Rk45]
-                .into_iter()
-                .filter(|s| s.available())
-                .collect(),
+            solvers: SolverKind::available_kinds(),
             rtol_from: 1e-3,
             rtol_to: 1e-10,
             per_decade: 1,
             repeats: 3,
             reference_solver: None,
             reference_rtol: 1e-13,
-            jacobian: Jacobian::Analytic,
+            jacobian: JacobianSource::Analytic,
             output_step: 0.1,
         }
     }
@@ -132,11 +130,7 @@ impl StudyOptions {
     pub fn reference(&self) -> SolverKind {
         self.reference_solver.unwrap_or_else(|| {
             let first = self.solvers[0];
-            if first.other().available() {
-                first.other()
-            } else {
-                first
-            }
+            first.other().unwrap_or(first)
         })
     }
 }
@@ -158,7 +152,7 @@ pub struct StudyPoint {
     pub error_distance: f64,
     /// Internal steps.
     pub steps: u64,
-    /// Right-hand-side evaluations (including CVODE's for difference quotients).
+    /// Right-hand-side evaluations, every one (CVODE's difference quotients included).
     pub rhs_evals: u64,
     /// Jacobian evaluations.
     pub jac_evals: u64,
@@ -219,7 +213,10 @@ pub fn run_study(
     options.validate()?;
     let reference_solver = options.reference();
     let base = SimOptions {
-        jacobian: options.jacobian,
+        cvode: CvodeSettings {
+            jacobian: options.jacobian,
+            ..CvodeSettings::default()
+        },
         output_step: options.output_step,
         ..SimOptions::default()
     };
@@ -266,7 +263,7 @@ pub fn run_study(
                         error_speed: e[1],
                         error_distance: e[2],
                         steps: run.stats.steps,
-                        rhs_evals: run.stats.rhs_evals + run.stats.ls_rhs_evals,
+                        rhs_evals: run.stats.rhs_evals,
                         jac_evals: run.stats.jac_evals,
                         median_seconds: median,
                         failure: None,
@@ -429,7 +426,7 @@ pub struct DeltaPoint {
     pub band_entry: Option<f64>,
     /// Internal steps.
     pub steps: u64,
-    /// RHS evaluations (including difference-quotient ones).
+    /// RHS evaluations, every one (difference-quotient ones included).
     pub rhs_evals: u64,
     /// Jacobian evaluations.
     pub jac_evals: u64,
@@ -482,7 +479,7 @@ pub fn delta_study(
                             .find(|e| e.kind == crate::sim::EventKind::BandEntry)
                             .map(|e| e.t),
                         steps: run.stats.steps,
-                        rhs_evals: run.stats.rhs_evals + run.stats.ls_rhs_evals,
+                        rhs_evals: run.stats.rhs_evals,
                         jac_evals: run.stats.jac_evals,
                         seconds,
                         failure: None,

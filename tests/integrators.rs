@@ -21,6 +21,7 @@ fn backends<P: OdeSystem + Clone + 'static>(
         step: step.clone(),
         ..Default::default()
     };
+    #[cfg_attr(not(feature = "sundials"), allow(unused_mut))]
     let mut all: Vec<Box<dyn Integrator<Problem = P>>> =
         vec![Box::new(Rk45::new(problem.clone(), t0, y0, &rk).unwrap())];
     #[cfg(feature = "sundials")]

@@ -155,7 +155,7 @@ fn cvode_and_rk45_agree_on_both_scenarios() {
                 fa.battery_charge.abs(),
             ),
             ("distance", fa.distance, fb.distance, fa.distance.abs()),
-            ("speed", fa.speed, fb.speed, a.top_speed.1),
+            ("speed", fa.speed, fb.speed, a.top_speed.value),
         ];
         for (name, x, y, scale) in checks {
             assert!(
@@ -165,7 +165,7 @@ fn cvode_and_rk45_agree_on_both_scenarios() {
             );
         }
         // The top speed is located inside a step on each backend's own interpolant.
-        let (va, vb) = (a.top_speed.1, b.top_speed.1);
+        let (va, vb) = (a.top_speed.value, b.top_speed.value);
         assert!(
             ((va - vb) / va).abs() < 1e-8,
             "{}: top speed cvode {va} vs rk45 {vb}",
@@ -178,7 +178,7 @@ fn cvode_and_rk45_agree_on_both_scenarios() {
                 .map(|s| s.out.speed)
                 .fold(f64::NEG_INFINITY, f64::max);
             assert!(
-                sim.top_speed.1 >= sampled,
+                sim.top_speed.value >= sampled,
                 "the located maximum is at least every sample"
             );
         }
@@ -213,7 +213,7 @@ fn the_rough_figures_of_model_md_hold() {
     let close = |got: f64, want: f64, digits_rel: f64| ((got - want) / want).abs() < digits_rel;
     for solver in solvers() {
         let seed = run(&Scenario::seed(), solver, 1e-8);
-        let (t_top, v_top) = seed.top_speed;
+        let (t_top, v_top) = (seed.top_speed.t, seed.top_speed.value);
         assert!(
             close(v_top, 10.5, 0.01) && t_top > 40.0 && t_top < 45.0,
             "{solver}: top speed {v_top} at {t_top}"
@@ -224,12 +224,12 @@ fn the_rough_figures_of_model_md_hold() {
             "{solver}: v(12) = {}",
             at12.out.speed
         );
-        let (t_i, i_max) = seed.peak_motor_current;
+        let (t_i, i_max) = (seed.peak_motor_current.t, seed.peak_motor_current.value);
         assert!(
             close(i_max, 32.0, 0.01) && (t_i - 2.0).abs() < 1e-9,
             "{solver}: peak current {i_max} at {t_i}"
         );
-        let (t_c, i_charge) = seed.peak_charging_current;
+        let (t_c, i_charge) = (seed.peak_charging_current.t, seed.peak_charging_current.value);
         assert!(
             close(i_charge, 34.0, 0.02) && (40.0..50.0).contains(&t_c),
             "{solver}: charging {i_charge} at {t_c}"

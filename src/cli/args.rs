@@ -5,7 +5,66 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand};
 
 use evsim::model::{BatteryVoltage, Cutoff};
-use evsim::sim::{Jacobian, SolverKind};
+use evsim::ode::JacobianSource;
+use evsim::sim::SolverKind;
+
+/// A backend, as the command line names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Solver {
+    /// SUNDIALS CVODE (BDF, Newton, dense LU).
+    Cvode,
+    /// Native Dormand–Prince 5(4).
+    Rk45,
+}
+
+impl From<Solver> for SolverKind {
+    fn from(s: Solver) -> Self {
+        match s {
+            Solver::Cvode => SolverKind::Cvode,
+            Solver::Rk45 => SolverKind::Rk45,
+        }
+    }
+}
+
+impl Solver {
+    /// Whether this build has the backend.
+    pub fn available(self) -> bool {
+        SolverKind::from(self).available()
+    }
+}
+
+impl std::fmt::Display for Solver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        SolverKind::from(*self).fmt(f)
+    }
+}
+
+/// Where CVODE's Jacobian comes from, as the command line names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Jacobian {
+    /// The model's analytic Jacobian.
+    Analytic,
+    /// CVODE's difference quotients.
+    DifferenceQuotient,
+}
+
+impl From<Jacobian> for JacobianSource {
+    fn from(j: Jacobian) -> Self {
+        match j {
+            Jacobian::Analytic => JacobianSource::Analytic,
+            Jacobian::DifferenceQuotient => JacobianSource::DifferenceQuotient,
+        }
+    }
+}
+
+impl std::fmt::Display for Jacobian {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Jacobian::Analytic => "analytic",
+            Jacobian::DifferenceQuotient => "difference-quotient",
+        })
+    }
+}
 
 /// Electric vehicle with CVT and regenerative braking, simulated from its bond-graph model.
 #[derive(Debug, Parser)]
@@ -79,7 +138,7 @@ pub struct ScenarioArgs {
 pub struct SolverArgs {
     /// Backend.
     #[arg(long, value_enum, default_value_t = default_solver())]
-    pub solver: SolverKind,
+    pub solver: Solver,
     /// Relative tolerance, in (0, 1).
     #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-8, value_name = "R")]
     pub rtol: f64,
@@ -97,11 +156,11 @@ pub struct SolverArgs {
     pub max_steps: u64,
 }
 
-pub fn default_solver() -> SolverKind {
+pub fn default_solver() -> Solver {
     if SolverKind::Cvode.available() {
-        SolverKind::Cvode
+        Solver::Cvode
     } else {
-        SolverKind::Rk45
+        Solver::Rk45
     }
 }
 
@@ -128,7 +187,7 @@ pub struct StudyArgs {
     pub scenario: ScenarioArgs,
     /// Solvers to study, comma-separated.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = default_solvers())]
-    pub solvers: Vec<SolverKind>,
+    pub solvers: Vec<Solver>,
     /// Loosest relative tolerance.
     #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-3, value_name = "R")]
     pub rtol_from: f64,
@@ -143,7 +202,7 @@ pub struct StudyArgs {
     pub repeats: u32,
     /// Backend of the reference run (default: the other one).
     #[arg(long, value_enum)]
-    pub reference_solver: Option<SolverKind>,
+    pub reference_solver: Option<Solver>,
     /// Tolerance of the reference run.
     #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-13, value_name = "R")]
     pub reference_rtol: f64,
@@ -164,10 +223,10 @@ pub struct StudyArgs {
     pub json: bool,
 }
 
-fn default_solvers() -> Vec<SolverKind> {
-    [SolverKind::Cvode, SolverKind::Rk45]
+fn default_solvers() -> Vec<Solver> {
+    [Solver::Cvode, Solver::Rk45]
         .into_iter()
-        .filter(|s| s.available())
+        .filter(|s| SolverKind::from(*s).available())
         .collect()
 }
 
@@ -206,7 +265,7 @@ pub struct DeltaStudyArgs {
     pub deltas: Vec<f64>,
     /// Solvers, comma-separated.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = default_solvers())]
-    pub solvers: Vec<SolverKind>,
+    pub solvers: Vec<Solver>,
     /// Relative tolerance.
     #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-8, value_name = "R")]
     pub rtol: f64,

@@ -13,7 +13,7 @@ use std::path::{Path, PathBuf};
 use evsim::Error;
 use evsim::report::{self, Summary};
 use evsim::scenario::{BUILTIN_NAMES, Scenario};
-use evsim::sim::{Jacobian, SimError, SimOptions, Simulation, SolverKind, simulate};
+use evsim::sim::{CvodeSettings, SimError, SimOptions, Simulation, SolverKind, simulate};
 use evsim::study::{self, StudyOptions};
 
 use args::{
@@ -88,14 +88,18 @@ fn load_scenario(a: &ScenarioArgs) -> Result<Scenario, Failure> {
 }
 
 fn sim_options(a: &SolverArgs) -> Result<SimOptions, Failure> {
-    if a.jacobian.is_some() && a.solver != SolverKind::Cvode {
+    let solver = SolverKind::from(a.solver);
+    if a.jacobian.is_some() && solver != SolverKind::Cvode {
         return Err(Failure::input("--jacobian applies to --solver cvode only"));
     }
     let options = SimOptions {
-        solver: a.solver,
+        solver,
         rtol: a.rtol,
         atol: a.atol,
-        jacobian: a.jacobian.unwrap_or(Jacobian::Analytic),
+        cvode: CvodeSettings {
+            jacobian: a.jacobian.map(Into::into).unwrap_or_default(),
+            ..CvodeSettings::default()
+        },
         output_step: a.output_step,
         max_steps: Some(a.max_steps),
         ..SimOptions::default()
@@ -234,14 +238,14 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         }
     }
     let options = StudyOptions {
-        solvers: a.solvers.clone(),
+        solvers: a.solvers.iter().map(|&s| s.into()).collect(),
         rtol_from: a.rtol_from,
         rtol_to: a.rtol_to,
         per_decade: a.per_decade,
         repeats: a.repeats,
-        reference_solver: a.reference_solver,
+        reference_solver: a.reference_solver.map(Into::into),
         reference_rtol: a.reference_rtol,
-        jacobian: a.jacobian,
+        jacobian: a.jacobian.into(),
         output_step: a.output_step,
     };
     options.validate()?;
@@ -391,7 +395,8 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
         }
     }
     drop(a.plot.as_deref().map(create).transpose()?);
-    let points = study::delta_study(&scenario, &a.deltas, &a.solvers, a.rtol)?;
+    let solvers: Vec<SolverKind> = a.solvers.iter().map(|&s| s.into()).collect();
+    let points = study::delta_study(&scenario, &a.deltas, &solvers, a.rtol)?;
     if let Some(path) = &a.plot {
         let series: Vec<evsim::plot::Series> = a
             .solvers
@@ -401,7 +406,7 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
                     format!("{s} RHS evals"),
                     points
                         .iter()
-                        .filter(|p| p.solver == s)
+                        .filter(|p| p.solver == s.into())
                         .map(|p| (p.delta, p.rhs_evals as f64))
                         .collect(),
                 )

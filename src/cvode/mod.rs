@@ -72,15 +72,7 @@ pub enum Method {
     Adams,
 }
 
-/// Where the Newton iteration's Jacobian comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum JacobianSource {
-    /// The problem's [`OdeSystem::jacobian`].
-    #[default]
-    Analytic,
-    /// CVODE's internal difference quotients.
-    DifferenceQuotient,
-}
+pub use crate::ode::JacobianSource;
 
 /// CVODE's stepping mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -6,7 +6,7 @@
 //!
 //! | index | state | unit |
 //! |---|---|---|
-//! | [`CHARGE_DRAWN`] | `q1 − q10`, the charge the C element has moved since the start | C |
+//! | [`NET_CHARGE`] | `q1 − q10`, the charge the C element has moved since the start | C |
 //! | [`MOMENTUM`] | `p11`, the vehicle's momentum | kg·m/s |
 //! | [`DISTANCE`] | `q11 = ∫ v dt` (Sec. 4.6) | m |
 //! | [`DRAWN`] | `∫ max(i, 0) dt`, charge drawn by the motor | C |
@@ -26,9 +26,11 @@
 //! dynamics puts them under the same error control, which is what makes the energy-balance
 //! check and the charge totals accurate, at the cost of seven extra (cheap) components.
 
+mod hybrid;
 mod params;
 mod profile;
 
+pub use hybrid::{BandEdge, EventKind};
 pub use params::{BatteryVoltage, Cutoff, Params, Variants};
 pub use profile::{Boundary, MAX_ANGLE, Segment, StickProfile, StickSign};
 
@@ -38,8 +40,8 @@ use serde::Serialize;
 use crate::error::Result;
 use crate::ode::{CallbackResult, OdeSystem};
 
-/// Index of `q1 − q10`.
-pub const CHARGE_DRAWN: usize = 0;
+/// Index of `q1 − q10`, the net charge drawn from the battery.
+pub const NET_CHARGE: usize = 0;
 /// Index of the momentum `p11`.
 pub const MOMENTUM: usize = 1;
 /// Index of the distance.
@@ -153,11 +155,14 @@ struct Point {
     brake: f64,
 }
 
-/// The EV model: parameters, variants and the segment it is on.
+/// The EV model: parameters, variants, the drive's segments and the segment it is on.
 #[derive(Debug, Clone)]
 pub struct EvModel {
     params: Params,
     variants: Variants,
+    /// The drive's segments of constant stick sign, and their boundaries (the schedule).
+    segments: Vec<Segment>,
+    schedule: Vec<f64>,
     cb: f64,
     q10: f64,
     r: f64,
@@ -184,10 +189,24 @@ struct Reciprocals {
 }
 
 impl EvModel {
-    /// A model with validated parameters, on the first segment of `profile`.
+    /// A model with validated parameters driven by `profile` over its whole span, on its
+    /// first segment.
     pub fn new(params: Params, variants: Variants, profile: &StickProfile) -> Result<Self> {
+        EvModel::with_horizon(params, variants, profile, profile.end())
+    }
+
+    /// As [`EvModel::new`], with the drive ending at `t_end` (inside the profile's span).
+    pub fn with_horizon(
+        params: Params,
+        variants: Variants,
+        profile: &StickProfile,
+        t_end: f64,
+    ) -> Result<Self> {
         params.validate()?;
-        let segment = profile.segments(profile.end())[0];
+        let segments = profile.segments(t_end);
+        let segment = segments[0];
+        let mut schedule: Vec<f64> = segments.iter().map(|s| s.t0).collect();
+        schedule.push(segments[segments.len() - 1].t1);
         let inv = Reciprocals {
             cb: 1.0 / params.capacitance(),
             r: 1.0 / params.resistance(),
@@ -198,6 +217,8 @@ impl EvModel {
             ratio_per_degree: (params.ratio_max - params.ratio_min) / MAX_ANGLE,
         };
         let mut model = EvModel {
+            segments,
+            schedule,
             cb: params.capacitance(),
             q10: params.initial_charge(),
             r: params.resistance(),
@@ -241,6 +262,16 @@ impl EvModel {
         self.variants
     }
 
+    /// The drive's segments, in time order (the pieces of the schedule).
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
+    }
+
+    /// The segment the model is on.
+    pub fn segment(&self) -> &Segment {
+        &self.segment
+    }
+
     /// The modes of the current segment.
     pub fn mode(&self) -> Mode {
         self.mode
@@ -272,7 +303,7 @@ impl EvModel {
         let inv_ratio = 1.0 / ratio;
         let omega_w = y[MOMENTUM] * self.inv.mass_tire_radius;
         let omega_m = omega_w * inv_ratio;
-        let q1 = self.q10 + y[CHARGE_DRAWN];
+        let q1 = self.q10 + y[NET_CHARGE];
         let e1 = match self.variants.battery_voltage {
             BatteryVoltage::Seed => q1 * self.inv.cb,
             BatteryVoltage::Consistent => (2.0 * self.q10 - q1) * self.inv.cb,
@@ -312,7 +343,7 @@ impl EvModel {
     pub fn outputs(&self, t: f64, y: &[f64]) -> Outputs {
         let p = &self.params;
         let pt = self.point(t, y);
-        let q1 = self.q10 + y[CHARGE_DRAWN];
+        let q1 = self.q10 + y[NET_CHARGE];
         let q_batt = 2.0 * self.q10 - q1;
         let f1 = pt.current;
         Outputs {
@@ -335,7 +366,7 @@ impl EvModel {
             wheel_torque: (p.torque_constant * pt.current - p.viscous_friction * pt.omega_m)
                 / pt.ratio,
             brake_torque: pt.brake,
-            net_charge_drawn: y[CHARGE_DRAWN],
+            net_charge_drawn: y[NET_CHARGE],
             charge_drawn: y[DRAWN],
             charge_regenerated: y[REGENERATED],
             kinetic_energy: y[MOMENTUM] * y[MOMENTUM] / (2.0 * p.mass),
@@ -346,10 +377,12 @@ impl EvModel {
         }
     }
 
-    /// The saturation edges ω_w − δ and ω_w + δ (root functions 0 and 1).
+    /// The saturation edges as root functions: ω_w/δ − 1 and ω_w/δ + 1, computed exactly as
+    /// the right-hand side computes the argument of sat(), so that a located edge is where
+    /// the right-hand side's derivative jumps.
     pub fn saturation_edges(&self, y: &[f64]) -> [f64; 2] {
-        let omega_w = y[MOMENTUM] / (self.params.mass * self.params.tire_radius);
-        [omega_w - self.params.delta, omega_w + self.params.delta]
+        let x = y[MOMENTUM] * self.inv.mass_tire_radius * self.inv.delta;
+        [x - 1.0, x + 1.0]
     }
 }
 
@@ -365,7 +398,7 @@ impl OdeSystem for EvModel {
         let pt = self.point(t, y);
         let (alpha, b, inv_rt) = (p.torque_constant, p.viscous_friction, self.inv.tire_radius);
         let i = pt.current;
-        dy[CHARGE_DRAWN] = i;
+        dy[NET_CHARGE] = i;
         dy[MOMENTUM] =
             ((alpha * i - b * pt.omega_m) * pt.inv_ratio - (b * pt.omega_w + pt.brake)) * inv_rt;
         dy[DISTANCE] = y[MOMENTUM] * self.inv.mass;
@@ -394,7 +427,9 @@ impl OdeSystem for EvModel {
         let (alpha, b, rt, mass) = (p.torque_constant, p.viscous_friction, p.tire_radius, p.mass);
         let m = pt.ratio;
         // ∂ω_w/∂p and ∂ω_m/∂p.
-        let dww = 1.0 / (mass * rt);
+        // The same reciprocals and band test as the right-hand side, so the Jacobian switches
+        // exactly where sat() does.
+        let dww = self.inv.mass_tire_radius;
         let dwm = dww / m;
         let (di_dq, di_dp) = if self.mode.battery_connected {
             let de1 = match self.variants.battery_voltage {
@@ -405,26 +440,26 @@ impl OdeSystem for EvModel {
         } else {
             (0.0, 0.0)
         };
-        let dphi_dp = if self.mode.brakes_applied && pt.omega_w.abs() < p.delta {
-            p.brake_torque / p.delta * dww
+        let dphi_dp = if self.mode.brakes_applied && (pt.omega_w * self.inv.delta).abs() < 1.0 {
+            p.brake_torque * self.inv.delta * dww
         } else {
             0.0
         };
         let i = pt.current;
-        j[(CHARGE_DRAWN, CHARGE_DRAWN)] = di_dq;
-        j[(CHARGE_DRAWN, MOMENTUM)] = di_dp;
-        j[(MOMENTUM, CHARGE_DRAWN)] = alpha * di_dq / (m * rt);
+        j[(NET_CHARGE, NET_CHARGE)] = di_dq;
+        j[(NET_CHARGE, MOMENTUM)] = di_dp;
+        j[(MOMENTUM, NET_CHARGE)] = alpha * di_dq / (m * rt);
         j[(MOMENTUM, MOMENTUM)] = (alpha * di_dp - b * dwm) / (m * rt) - (b * dww + dphi_dp) / rt;
         j[(DISTANCE, MOMENTUM)] = 1.0 / mass;
         let (pos, neg) = (
             if i > 0.0 { 1.0 } else { 0.0 },
             if i < 0.0 { 1.0 } else { 0.0 },
         );
-        j[(DRAWN, CHARGE_DRAWN)] = pos * di_dq;
+        j[(DRAWN, NET_CHARGE)] = pos * di_dq;
         j[(DRAWN, MOMENTUM)] = pos * di_dp;
-        j[(REGENERATED, CHARGE_DRAWN)] = -neg * di_dq;
+        j[(REGENERATED, NET_CHARGE)] = -neg * di_dq;
         j[(REGENERATED, MOMENTUM)] = -neg * di_dp;
-        j[(E_RESISTANCE, CHARGE_DRAWN)] = 2.0 * i * self.r * di_dq;
+        j[(E_RESISTANCE, NET_CHARGE)] = 2.0 * i * self.r * di_dq;
         j[(E_RESISTANCE, MOMENTUM)] = 2.0 * i * self.r * di_dp;
         j[(E_MOTOR_FRICTION, MOMENTUM)] = 2.0 * b * pt.omega_m * dwm;
         j[(E_WHEEL_FRICTION, MOMENTUM)] = 2.0 * b * pt.omega_w * dww;
@@ -432,14 +467,15 @@ impl OdeSystem for EvModel {
         Ok(())
     }
 
+    /// The saturation edges while the brakes are applied; no root functions otherwise.
     fn num_roots(&self) -> usize {
-        2
+        if self.mode.brakes_applied { 2 } else { 0 }
     }
 
-    /// The saturation edges; meaningful only while the brakes are applied (the simulation
-    /// locates them only then).
     fn roots(&mut self, _t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
-        g.copy_from_slice(&self.saturation_edges(y));
+        if self.mode.brakes_applied {
+            g.copy_from_slice(&self.saturation_edges(y));
+        }
         Ok(())
     }
 }
@@ -528,11 +564,11 @@ mod tests {
                 * p11;
         let mut dy = [0.0; N_STATES];
         let mut y = [0.0; N_STATES];
-        y[CHARGE_DRAWN] = dq;
+        y[NET_CHARGE] = dq;
         y[MOMENTUM] = p11;
         m.rhs(0.5, &y, &mut dy).unwrap();
         assert!(
-            (dy[CHARGE_DRAWN] - q1dot).abs() < 1e-12 * q1dot.abs().max(1.0),
+            (dy[NET_CHARGE] - q1dot).abs() < 1e-12 * q1dot.abs().max(1.0),
             "{} vs {q1dot}",
             dy[0]
         );

@@ -81,6 +81,24 @@ pub enum SolverError {
         /// The limit.
         max_steps: u64,
     },
+    /// More restarts after events than allowed over the run.
+    #[error("more than {max_restarts} restarts after events, at t = {t}")]
+    TooManyRestarts {
+        /// Time reached.
+        t: f64,
+        /// The limit.
+        max_restarts: u64,
+    },
+    /// An observer of the run gave up (an output it could not write, say).
+    #[error("{what} failed at t = {t}: {message}")]
+    Observer {
+        /// Which observer.
+        what: &'static str,
+        /// Time reached.
+        t: f64,
+        /// Why.
+        message: String,
+    },
     /// The solution or its derivative stopped being finite.
     #[error("the solution is no longer finite at t = {t}")]
     NonFinite {
@@ -121,6 +139,8 @@ impl SolverError {
             SolverError::Callback { t, .. }
             | SolverError::StepSizeTooSmall { t, .. }
             | SolverError::TooManySteps { t, .. }
+            | SolverError::TooManyRestarts { t, .. }
+            | SolverError::Observer { t, .. }
             | SolverError::NonFinite { t } => Some(*t),
             SolverError::InvalidOption { .. } | SolverError::TimeOutOfRange { .. } => None,
         }

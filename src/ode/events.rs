@@ -92,6 +92,23 @@ impl EventLocator {
         }
     }
 
+    /// Use new direction filters (the root functions of a new mode), keeping the buffers;
+    /// call [`EventLocator::start`] next.
+    pub fn reset(&mut self, directions: &[Direction]) {
+        let m = directions.len();
+        self.directions.clear();
+        self.directions.extend_from_slice(directions);
+        for v in [&mut self.g_lo, &mut self.g, &mut self.prev_g, &mut self.g_s] {
+            v.clear();
+            v.resize(m, 0.0);
+        }
+        for v in [&mut self.sign_lo, &mut self.prev_sign] {
+            v.clear();
+            v.resize(m, 0);
+        }
+        self.t_lo = f64::NAN;
+    }
+
     /// Root-function evaluations so far.
     pub fn evals(&self) -> u64 {
         self.evals
@@ -101,6 +118,10 @@ impl EventLocator {
     pub fn start<I: Integrator + ?Sized>(&mut self, integ: &mut I) -> Result<(), SolverError> {
         self.check_dimensions(integ)?;
         let t = integ.t();
+        if self.directions.is_empty() {
+            self.t_lo = t;
+            return Ok(());
+        }
         self.y.clear();
         self.y.extend_from_slice(integ.y());
         self.eval_at(integ, t, false)?;

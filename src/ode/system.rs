@@ -143,3 +143,14 @@ impl Direction {
     }
 }
 
+
+/// Where an implicit method gets its Jacobian ∂f/∂y.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum JacobianSource {
+    /// The problem's [`OdeSystem::jacobian`] (difference quotients if it has none).
+    #[default]
+    Analytic,
+    /// The backend's difference quotients.
+    DifferenceQuotient,
+}

@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# Time the default drives of the working tree against another commit, in one process,
+# interleaved: scripts/bench-against.sh REV [ROUNDS]
+#
+# Builds REV's library under the crate name `evsim_base` (a git worktree in
+# target/bench-against/), links both into benches/compare/harness.rs, and alternates
+# batches of the two on every (scenario, solver, rtol) so that machine noise hits both alike.
+# Prints medians per drive and the median of the per-round ratios with their range.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+rev=${1:?usage: scripts/bench-against.sh REV [ROUNDS]}
+rounds=${2:-31}
+root=$PWD
+work=$root/target/bench-against
+base=$work/base
+rm -rf "$work/harness"
+mkdir -p "$work/harness/src"
+if [ -d "$base" ]; then git worktree remove --force "$base" >/dev/null 2>&1 || rm -rf "$base"; fi
+git worktree prune
+git worktree add --detach -q "$base" "$rev"
+# The base as a plain library named evsim_base: no workspace, no dev-dependencies, no targets
+# but the library.
+python3 - "$base/Cargo.toml" <<'PY'
+import re, sys
+p = sys.argv[1]
+s = open(p).read()
+s = s.replace('name = "evsim"', 'name = "evsim_base"', 1)
+s = re.sub(r'\n\[workspace\][^\[]*', '\n', s)
+s = re.sub(r'\n\[dev-dependencies\][^\[]*', '\n', s)
+s = re.sub(r'\n\[\[(bin|bench|example|test)\]\][^\[]*', '\n', s)
+open(p, "w").write(s)
+PY
+rm -rf "$base/src/main.rs" "$base/src/cli"
+cat > "$work/harness/Cargo.toml" <<TOML
+[package]
+name = "evsim-bench-against"
+version = "0.0.0"
+edition = "2024"
+publish = false
+
+[dependencies]
+evsim = { path = "$root" }
+evsim_base = { path = "$base" }
+
+[profile.release]
+debug = 1
+
+[workspace]
+TOML
+cp benches/compare/harness.rs "$work/harness/src/main.rs"
+cd "$work/harness"
+CARGO_TARGET_DIR=$root/target/bench-against/target cargo run --release --quiet -- "$rev" "$rounds"

@@ -1,0 +1,119 @@
+//! [`Counted`]: the one place where model evaluations are counted. The driver integrates a
+//! `Counted<S>`, so every evaluation — the backend's, the event locator's, the step-end
+//! derivative an observer asks for — goes through it, and [`Evaluations`] is the truth.
+
+use nalgebra::DMatrixViewMut;
+use serde::Serialize;
+
+use super::events::Event;
+use super::hybrid::{EventAction, HybridSystem};
+use super::{CallbackResult, Direction, OdeSystem};
+
+/// How many times each function of a system was evaluated.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Evaluations {
+    /// Right-hand sides, whoever asked (the backend, a difference-quotient Jacobian, the
+    /// driver's step-end derivative).
+    pub rhs: u64,
+    /// Analytic Jacobians.
+    pub jacobian: u64,
+    /// Analytic time derivatives ∂f/∂t.
+    pub time_derivative: u64,
+    /// Root-function vectors.
+    pub roots: u64,
+}
+
+/// A system whose evaluations are counted.
+#[derive(Debug, Clone)]
+pub struct Counted<S> {
+    inner: S,
+    counts: Evaluations,
+}
+
+impl<S> Counted<S> {
+    /// Count the evaluations of `inner`.
+    pub fn new(inner: S) -> Self {
+        Counted {
+            inner,
+            counts: Evaluations::default(),
+        }
+    }
+
+    /// The counts so far.
+    pub fn counts(&self) -> Evaluations {
+        self.counts
+    }
+
+    /// The wrapped system.
+    pub fn inner(&self) -> &S {
+        &self.inner
+    }
+
+    /// The wrapped system, mutably (its evaluations through this reference are not counted).
+    pub fn inner_mut(&mut self) -> &mut S {
+        &mut self.inner
+    }
+
+    /// The wrapped system, giving up the counts.
+    pub fn into_inner(self) -> S {
+        self.inner
+    }
+}
+
+impl<S: OdeSystem> OdeSystem for Counted<S> {
+    fn dim(&self) -> usize {
+        self.inner.dim()
+    }
+    fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> CallbackResult {
+        self.counts.rhs += 1;
+        self.inner.rhs(t, y, dydt)
+    }
+    fn has_jacobian(&self) -> bool {
+        self.inner.has_jacobian()
+    }
+    fn jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        jac: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        self.counts.jacobian += 1;
+        self.inner.jacobian(t, y, fy, jac)
+    }
+    fn has_time_derivative(&self) -> bool {
+        self.inner.has_time_derivative()
+    }
+    fn time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
+        self.counts.time_derivative += 1;
+        self.inner.time_derivative(t, y, fy, dfdt)
+    }
+    fn num_roots(&self) -> usize {
+        self.inner.num_roots()
+    }
+    fn roots(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
+        self.counts.roots += 1;
+        self.inner.roots(t, y, g)
+    }
+}
+
+impl<S: HybridSystem> HybridSystem for Counted<S> {
+    fn schedule(&self) -> &[f64] {
+        self.inner.schedule()
+    }
+    fn enter_piece(&mut self, k: usize, y: &[f64]) {
+        self.inner.enter_piece(k, y)
+    }
+    fn root_directions(&self) -> Vec<Direction> {
+        self.inner.root_directions()
+    }
+    fn on_events(&mut self, t: f64, y: &mut [f64], events: &[Event]) -> EventAction {
+        self.inner.on_events(t, y, events)
+    }
+}

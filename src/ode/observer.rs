@@ -1,0 +1,106 @@
+//! Observers: everything a run produces besides the final state — samples on a grid, the
+//! event log, peaks, books — is an [`Observer`] of the driver's steps, events and restarts.
+//! A new output is a new observer, not an edit of the driver's loop.
+
+use super::SolverError;
+use super::events::Event;
+
+/// The integrator's interpolant over its last step.
+pub trait DenseOutput {
+    /// The `k`-th derivative of the interpolant at `t` inside the last step.
+    fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError>;
+}
+
+impl<I: super::Integrator + ?Sized> DenseOutput for I {
+    fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
+        super::Integrator::dense(self, t, k, out)
+    }
+}
+
+/// The system at one point: a piece's start or end, a restart, the end of the run.
+pub struct PointView<'a, S> {
+    /// The piece of the schedule the point belongs to.
+    pub piece: usize,
+    /// Time.
+    pub t: f64,
+    /// State.
+    pub y: &'a [f64],
+    /// `f(t, y)` in the system's current mode, when an observer asked for derivatives
+    /// ([`Observer::wants_derivative`]) and the point starts an integration.
+    pub f: Option<&'a [f64]>,
+    /// The system, in the mode that holds at this point.
+    pub system: &'a S,
+}
+
+/// One accepted step, or the part of it up to an event.
+pub struct StepView<'a, S> {
+    /// The piece of the schedule.
+    pub piece: usize,
+    /// Start of the step.
+    pub t_start: f64,
+    /// End of the step, or the event that cut it short.
+    pub t: f64,
+    /// State at `t`.
+    pub y: &'a [f64],
+    /// `f(t, y)` at a full step's end, when an observer asked for derivatives; `None` when
+    /// the step was cut short by an event.
+    pub f: Option<&'a [f64]>,
+    /// The system.
+    pub system: &'a S,
+    /// The interpolant, valid on `[t_start, t]`.
+    pub dense: &'a dyn DenseOutput,
+    /// Whether an event at `t` cut the step short (the event's own view follows).
+    pub cut_by_event: bool,
+}
+
+/// Root-function crossings located at one time.
+pub struct EventView<'a, S> {
+    /// The piece of the schedule.
+    pub piece: usize,
+    /// Time of the crossings.
+    pub t: f64,
+    /// State there.
+    pub y: &'a [f64],
+    /// The crossings (root-function indices of the mode before the event).
+    pub events: &'a [Event],
+    /// The system, still in the mode before the event.
+    pub system: &'a S,
+}
+
+/// Watches a run. Every method has a default that does nothing, so an observer implements
+/// only what it needs. An error stops the run, like a solver failure.
+#[allow(unused_variables)]
+pub trait Observer<S> {
+    /// Whether this observer needs `f(t, y)` at step ends and starts (the driver then asks the
+    /// integrator, which costs one counted evaluation per step on backends without FSAL).
+    fn wants_derivative(&self) -> bool {
+        false
+    }
+    /// A piece of the schedule starts (the first one, or at a boundary).
+    fn piece_start(&mut self, at: &PointView<'_, S>) -> Result<(), SolverError> {
+        Ok(())
+    }
+    /// A step was accepted (or cut short by an event).
+    fn step(&mut self, step: &StepView<'_, S>) -> Result<(), SolverError> {
+        Ok(())
+    }
+    /// Root functions crossed zero (before the system handles them).
+    fn events(&mut self, at: &EventView<'_, S>) -> Result<(), SolverError> {
+        Ok(())
+    }
+    /// The integration restarts after an event, in the system's new mode.
+    fn restart(&mut self, at: &PointView<'_, S>) -> Result<(), SolverError> {
+        Ok(())
+    }
+    /// A piece ends at its boundary (still in its mode).
+    fn piece_end(&mut self, at: &PointView<'_, S>) -> Result<(), SolverError> {
+        Ok(())
+    }
+    /// The run failed at this point (where the backend stopped); what was observed so far is
+    /// kept. Errors here are ignored: the run's own error is what the caller gets.
+    fn failed(&mut self, at: &PointView<'_, S>, error: &SolverError) {}
+    /// The run reached the end of the horizon.
+    fn finish(&mut self, at: &PointView<'_, S>) -> Result<(), SolverError> {
+        Ok(())
+    }
+}

@@ -1,0 +1,298 @@
+//! The simulation of a scenario: the EV model as a hybrid system (segments of constant stick
+//! sign with frozen modes, the brake's saturation edges as events), integrated by the
+//! driver of [`crate::ode::driver`] on the backend [`SimOptions`] names, with the observers
+//! of [`observers`] recording the trajectory, the event log and the peaks. The model never
+//! sees which backend integrates it.
+//!
+//! - `backend.rs`: which backend, its settings, and the one dispatch to it;
+//! - `observers/`: one file per output.
+
+mod backend;
+pub mod observers;
+
+use serde::Serialize;
+
+pub use backend::{
+    BackendConfig, CvodeSettings, Integration, MultistepMethod, Rk45Settings, SolverKind,
+    StepLimits, integrate,
+};
+pub use crate::model::{BandEdge, EventKind};
+pub use crate::ode::JacobianSource;
+pub use observers::Peak;
+
+use crate::error::{Error, Result};
+use crate::model::{EvModel, N_STATES, Outputs};
+use crate::ode::{AbsTol, DriverOptions, Observer, Stats, Tolerances};
+use crate::scenario::Scenario;
+use observers::{EventLog, Peaks, Trajectory};
+
+/// The default step budget of a run: 2·10⁶ internal steps over the whole horizon, 60× what
+/// RK45 needs for the stiffest built-in drive (the full stop's brake band, ~34 000 steps).
+pub const DEFAULT_MAX_STEPS: u64 = 2_000_000;
+
+/// The default restart budget of a run: 10⁵ restarts after events.
+pub const DEFAULT_MAX_RESTARTS: u64 = 100_000;
+
+/// Solver and output options of a simulation.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimOptions {
+    /// Backend.
+    pub solver: SolverKind,
+    /// Relative tolerance, in [0, 1).
+    pub rtol: f64,
+    /// Absolute tolerance for every state, in its SI unit (C, kg·m/s, m, J). `None`: `rtol`
+    /// times one unit, so the relative tolerance governs wherever a state is not tiny.
+    pub atol: Option<f64>,
+    /// Step-size limits (every backend).
+    pub step_limits: StepLimits,
+    /// What only CVODE understands (used when `solver` is CVODE).
+    pub cvode: CvodeSettings,
+    /// What only RK45 understands (used when `solver` is RK45).
+    pub rk45: Rk45Settings,
+    /// Spacing of the output grid, s.
+    pub output_step: f64,
+    /// Most internal steps over the whole run. The default, [`DEFAULT_MAX_STEPS`], stops a
+    /// hopeless run (a tolerance the problem cannot meet takes ever smaller steps) instead of
+    /// letting it run for hours; `None` removes it.
+    pub max_steps: Option<u64>,
+    /// Most restarts after events over the whole run ([`DEFAULT_MAX_RESTARTS`]).
+    pub max_restarts: Option<u64>,
+    /// Time tolerance of the located saturation-edge events, s.
+    pub event_time_tol: f64,
+}
+
+impl Default for SimOptions {
+    fn default() -> Self {
+        SimOptions {
+            solver: SolverKind::default_kind(),
+            rtol: 1e-8,
+            atol: None,
+            step_limits: StepLimits::default(),
+            cvode: CvodeSettings::default(),
+            rk45: Rk45Settings::default(),
+            output_step: 0.1,
+            max_steps: Some(DEFAULT_MAX_STEPS),
+            max_restarts: Some(DEFAULT_MAX_RESTARTS),
+            event_time_tol: 1e-12,
+        }
+    }
+}
+
+impl SimOptions {
+    /// The defaults on `solver` at `rtol`.
+    pub fn new(solver: SolverKind, rtol: f64) -> Self {
+        SimOptions {
+            solver,
+            rtol,
+            ..SimOptions::default()
+        }
+    }
+
+    /// The tolerances handed to the backend.
+    pub fn tolerances(&self) -> Tolerances {
+        Tolerances {
+            rtol: self.rtol,
+            atol: AbsTol::Scalar(self.atol.unwrap_or(self.rtol)),
+        }
+    }
+
+    /// Check every option and build the backend's configuration: the one validation a run
+    /// does.
+    pub fn validate(&self) -> Result<BackendConfig> {
+        if !self.solver.available() {
+            return Err(Error::Unsupported(format!(
+                "solver '{}' is not in this build (built without the `sundials` feature); use --solver rk45",
+                self.solver
+            )));
+        }
+        if let Some(a) = self.atol
+            && !(a.is_finite() && a > 0.0)
+        {
+            return Err(Error::invalid("atol", a, "must be finite and > 0"));
+        }
+        if !(self.output_step.is_finite() && self.output_step > 0.0) {
+            return Err(Error::invalid(
+                "output step",
+                self.output_step,
+                "must be finite and > 0",
+            ));
+        }
+        for (name, limit) in [("max steps", self.max_steps), ("max restarts", self.max_restarts)] {
+            if limit == Some(0) {
+                return Err(Error::invalid(name, 0, "must be at least 1"));
+            }
+        }
+        if !(self.event_time_tol.is_finite() && self.event_time_tol > 0.0) {
+            return Err(Error::invalid(
+                "event time tolerance",
+                self.event_time_tol,
+                "must be finite and > 0",
+            ));
+        }
+        BackendConfig::new(
+            self.solver,
+            self.tolerances(),
+            self.step_limits,
+            &self.cvode,
+            &self.rk45,
+            N_STATES,
+        )
+    }
+
+    fn driver_options(&self) -> DriverOptions {
+        DriverOptions {
+            event_time_tol: self.event_time_tol,
+            max_steps: self.max_steps,
+            max_restarts: self.max_restarts,
+        }
+    }
+}
+
+/// What a trajectory sample is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum SampleKind {
+    /// A point of the regular output grid.
+    Grid,
+    /// A segment boundary (recorded twice, with the modes of either side).
+    Boundary,
+    /// A located event.
+    Event,
+    /// Where the solver stopped after a failure.
+    Failure,
+}
+
+/// One row of the trajectory.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Sample {
+    /// What the row is.
+    pub kind: SampleKind,
+    /// The state vector (see [`crate::model`]).
+    pub state: [f64; N_STATES],
+    /// Every output at this point.
+    pub out: Outputs,
+}
+
+/// An entry of the event log.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EventRecord {
+    /// What happened.
+    pub kind: EventKind,
+    /// When, s.
+    pub t: f64,
+    /// For band events, the edge crossed.
+    pub edge: Option<BandEdge>,
+    /// The state there.
+    pub state: [f64; N_STATES],
+    /// Vehicle speed there, m/s.
+    pub speed: f64,
+    /// Stick angle there, degrees.
+    pub stick_angle: f64,
+}
+
+/// A completed (or, inside [`SimError`], partial) simulation.
+#[derive(Debug, Clone, Serialize)]
+pub struct Simulation {
+    /// Scenario name.
+    pub scenario: String,
+    /// Backend.
+    pub solver: SolverKind,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance used.
+    pub atol: f64,
+    /// Output grid, breakpoints (twice each) and events, in time order.
+    pub samples: Vec<Sample>,
+    /// Breakpoints, zero crossings and band events, in time order.
+    pub events: Vec<EventRecord>,
+    /// Solver counters summed over every restart; every model evaluation counted.
+    pub stats: Stats,
+    /// Highest speed, located inside steps, m/s.
+    pub top_speed: Peak,
+    /// Highest motor current drawn, seen at step ends, boundaries and events, A.
+    pub peak_motor_current: Peak,
+    /// Highest charging current −i, seen at step ends, boundaries and events, A.
+    pub peak_charging_current: Peak,
+}
+
+impl Simulation {
+    /// The last sample.
+    pub fn last(&self) -> Option<&Sample> {
+        self.samples.last()
+    }
+
+    /// Samples on the regular grid and at boundaries: the rows every run of a scenario shares
+    /// at identical times, whatever the solver and tolerance.
+    pub fn shared_rows(&self) -> impl Iterator<Item = &Sample> {
+        self.samples
+            .iter()
+            .filter(|s| matches!(s.kind, SampleKind::Grid | SampleKind::Boundary))
+    }
+}
+
+/// A failed simulation: why, and what was computed before it failed.
+#[derive(Debug, thiserror::Error)]
+#[error("{error}")]
+pub struct SimError {
+    /// The cause.
+    pub error: Error,
+    /// The trajectory up to the failure (`None` when the input was rejected up front).
+    pub partial: Option<Box<Simulation>>,
+}
+
+impl From<Error> for SimError {
+    fn from(error: Error) -> Self {
+        SimError {
+            error,
+            partial: None,
+        }
+    }
+}
+
+/// Run a scenario.
+///
+/// ```
+/// use evsim::{scenario::Scenario, sim::{simulate, SimOptions, SolverKind}};
+/// let run = simulate(&Scenario::seed(), &SimOptions::new(SolverKind::Rk45, 1e-6))?;
+/// assert!((run.top_speed.value - 10.5).abs() < 0.1);
+/// # Ok::<(), evsim::sim::SimError>(())
+/// ```
+pub fn simulate(
+    scenario: &Scenario,
+    options: &SimOptions,
+) -> std::result::Result<Simulation, SimError> {
+    scenario.validate()?;
+    let backend = options.validate()?;
+    let profile = scenario.drive_profile()?;
+    let (t0, t_end) = scenario.horizon()?;
+    let model = EvModel::with_horizon(scenario.params.clone(), scenario.variants, &profile, t_end)?;
+    let y0 = model.initial_state();
+    let rows = ((t_end - t0) / options.output_step).ceil() as usize + 2 * model.segments().len() + 16;
+
+    let mut trajectory = Trajectory::new(t0, options.output_step, rows);
+    let mut log = EventLog::default();
+    let mut peaks = Peaks::default();
+    let mut observers: [&mut dyn Observer<EvModel>; 3] = [&mut trajectory, &mut log, &mut peaks];
+    let run = integrate(&backend, model, &y0, &options.driver_options(), &mut observers)
+        .map_err(Error::from)?;
+
+    let sim = Simulation {
+        scenario: scenario.name.clone(),
+        solver: options.solver,
+        rtol: options.rtol,
+        atol: options.atol.unwrap_or(options.rtol),
+        samples: trajectory.into_samples(),
+        events: log.into_events(),
+        stats: run.stats,
+        top_speed: peaks.top_speed,
+        peak_motor_current: peaks.motor_current,
+        peak_charging_current: peaks.charging_current,
+    };
+    match run.error {
+        None => Ok(sim),
+        Some(error) => Err(SimError {
+            error: Error::Solver(error),
+            partial: Some(Box::new(sim)),
+        }),
+    }
+}
