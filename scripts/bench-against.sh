@@ -21,14 +21,15 @@ git worktree add --detach -q "$base" "$rev"
 # The base as a plain library named evsim_base: no workspace, no dev-dependencies, no targets
 # but the library.
 python3 - "$base/Cargo.toml" <<'PY'
-import re, sys
+import sys
 p = sys.argv[1]
-s = open(p).read()
-s = s.replace('name = "evsim"', 'name = "evsim_base"', 1)
-s = re.sub(r'\n\[workspace\][^\[]*', '\n', s)
-s = re.sub(r'\n\[dev-dependencies\][^\[]*', '\n', s)
-s = re.sub(r'\n\[\[(bin|bench|example|test)\]\][^\[]*', '\n', s)
-open(p, "w").write(s)
+out, keep = [], True
+for line in open(p).read().splitlines():
+    if line.startswith("["):
+        keep = line.strip() not in ("[workspace]", "[dev-dependencies]") and not line.startswith("[[")
+    if keep:
+        out.append(line.replace('name = "evsim"', 'name = "evsim_base"'))
+open(p, "w").write("\n".join(out) + "\n")
 PY
 rm -rf "$base/src/main.rs" "$base/src/cli"
 cat > "$work/harness/Cargo.toml" <<TOML

@@ -6,18 +6,26 @@
 //!
 //! The layers, each in its own module:
 //!
-//! - [`ode`]: the problem trait ([`ode::OdeSystem`]) and the integrator interface
-//!   ([`ode::Integrator`]) that both backends implement, and an event engine
-//!   ([`ode::events`]) that locates root crossings on any backend's dense output;
-//! - [`cvode`] (feature `sundials`, on by default): a safe wrapper around CVODE — the only
-//!   module with `unsafe` code;
-//! - [`rk45`]: Hairer's DOPRI5, natively; it needs no C library;
-//! - [`model`]: the EV's equations, parameters, stick profile and outputs — an
-//!   [`ode::OdeSystem`] that knows nothing about backends;
-//! - [`sim`]: the hybrid simulation (segments with frozen modes, brake-band events,
-//!   restarts) over either backend; [`study`]: work-precision and δ studies;
+//! - [`ode`]: what every backend shares. [`ode::OdeSystem`] is a problem,
+//!   [`ode::HybridSystem`] one with discrete modes it owns (a schedule of pieces, root
+//!   functions per mode, what an event does), [`ode::Integrator`] is a backend, and
+//!   [`ode::driver::run`] is the one loop that integrates a hybrid system on any backend:
+//!   it starts, restarts and counts (every model evaluation goes through
+//!   [`ode::Counted`]); [`ode::events`] locates root crossings on any backend's dense output;
+//!   [`ode::Observer`]s watch the steps, events and restarts and produce every output.
+//! - Backends: [`cvode`] (feature `sundials`, on by default), a safe wrapper around CVODE —
+//!   the only module with `unsafe` code; [`rk45`], Hairer's DOPRI5, natively.
+//! - [`model`]: the EV's equations, parameters, stick profile and outputs, and its modes
+//!   (`model/hybrid.rs`) — a hybrid system that knows nothing about backends.
+//! - [`sim`]: a scenario run end to end — the backend chosen and configured
+//!   (`sim/backend.rs`), the observers that record the trajectory, the event log and the
+//!   peaks (`sim/observers/`); [`study`]: work-precision and δ studies.
 //! - [`scenario`]: built-in and TOML scenarios; [`report`] and [`plot`]: CSV, JSON, text
 //!   and SVG output.
+//!
+//! Where to add things: a backend is a module implementing [`ode::Integrator`] plus its arm
+//! in `sim/backend.rs`; an output is an [`ode::Observer`] in `sim/observers/`; a model mode
+//! is a root function and an [`ode::HybridSystem::on_events`] branch in `model/hybrid.rs`.
 //!
 //! ## A high-accuracy run
 //!
