@@ -21,6 +21,10 @@ pub struct Evaluations {
     pub time_derivative: u64,
     /// Root-function vectors.
     pub roots: u64,
+    /// Quadrature integrands (alone; with the right-hand side they count as one `rhs`).
+    pub quadratures: u64,
+    /// Quadrature Jacobians ∂g/∂y.
+    pub quadrature_jacobian: u64,
 }
 
 /// A system whose evaluations are counted.
@@ -100,6 +104,35 @@ impl<S: OdeSystem> OdeSystem for Counted<S> {
     fn roots(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
         self.counts.roots += 1;
         self.inner.roots(t, y, g)
+    }
+    fn num_quadratures(&self) -> usize {
+        self.inner.num_quadratures()
+    }
+    fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
+        self.counts.quadratures += 1;
+        self.inner.quadrature_rhs(t, y, dq)
+    }
+    fn rhs_with_quadratures(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dydt: &mut [f64],
+        dq: &mut [f64],
+    ) -> CallbackResult {
+        self.counts.rhs += 1;
+        self.inner.rhs_with_quadratures(t, y, dydt, dq)
+    }
+    fn has_quadrature_jacobian(&self) -> bool {
+        self.inner.has_quadrature_jacobian()
+    }
+    fn quadrature_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        jac: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        self.counts.quadrature_jacobian += 1;
+        self.inner.quadrature_jacobian(t, y, jac)
     }
 }
 

@@ -246,6 +246,7 @@ impl Driver<'_> {
                     .problem_mut()
                     .inner_mut()
                     .on_events(te, &mut self.y, &events);
+                // `on_events` sees the states and the quadratures; it may change the states.
                 match action {
                     EventAction::Stop => return Ok(Some(te)),
                     EventAction::Restart if te < t1 => {

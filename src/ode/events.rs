@@ -142,7 +142,7 @@ impl EventLocator {
                 format!("the problem has {m} root functions"),
             ));
         }
-        self.y.resize(integ.problem().dim(), 0.0);
+        self.y.resize(integ.problem().total_dim(), 0.0);
         Ok(())
     }
 
@@ -158,9 +158,10 @@ impl EventLocator {
             integ.dense(t, 0, &mut self.y)?;
         }
         self.evals += 1;
+        let n = integ.problem().dim();
         integ
             .problem_mut()
-            .roots(t, &self.y, &mut self.g)
+            .roots(t, &self.y[..n], &mut self.g)
             .map_err(|source| SolverError::Callback {
                 what: "root functions",
                 t,

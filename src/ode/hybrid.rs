@@ -30,8 +30,8 @@ pub trait HybridSystem: OdeSystem {
     /// driver stops exactly at each and restarts there.
     fn schedule(&self) -> &[f64];
 
-    /// Enter piece `k` (from `schedule()[k]` to `schedule()[k + 1]`) with state `y`: freeze
-    /// the modes the piece implies.
+    /// Enter piece `k` (from `schedule()[k]` to `schedule()[k + 1]`) with `y` (states, then
+    /// quadratures): freeze the modes the piece implies.
     fn enter_piece(&mut self, k: usize, y: &[f64]);
 
     /// The direction filter of each active root function (length [`OdeSystem::num_roots`]);
@@ -41,7 +41,7 @@ pub trait HybridSystem: OdeSystem {
     }
 
     /// Root functions crossed zero at `t` (all `events` are at `t` within the locator's
-    /// tolerance), with state `y` there. Switch modes, change `y` if the physics jumps, and
+    /// tolerance), with `y` there: the states followed by the quadratures. Switch modes, change `y` if the physics jumps, and
     /// say what the driver does next. By default every crossing is a kink of the right-hand
     /// side: restart there.
     fn on_events(&mut self, t: f64, y: &mut [f64], events: &[Event]) -> EventAction {

@@ -82,6 +82,61 @@ pub trait OdeSystem {
         let _ = (t, y, g);
         Ok(())
     }
+
+    /// Number of quadratures: integrals `Q' = g(t, y)` of the states that feed nothing back
+    /// into `f`. A backend integrates them beside the states but keeps them out of its
+    /// Newton system (and out of its error test unless [`QuadratureControl`] says otherwise);
+    /// [`super::Integrator::y`], [`super::Integrator::dense`] and
+    /// [`super::Integrator::reinit`] take the states followed by the quadratures, one vector of
+    /// length [`OdeSystem::total_dim`]. Every callback receives the states only.
+    ///
+    /// [`QuadratureControl`]: super::QuadratureControl
+    fn num_quadratures(&self) -> usize {
+        0
+    }
+
+    /// The quadratures' integrands `g(t, y)` into `dq` (length [`OdeSystem::num_quadratures`]).
+    fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
+        let _ = (t, y, dq);
+        Ok(())
+    }
+
+    /// `f(t, y)` and `g(t, y)` together, for models that share work between them; by default
+    /// the two calls.
+    fn rhs_with_quadratures(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dydt: &mut [f64],
+        dq: &mut [f64],
+    ) -> CallbackResult {
+        self.rhs(t, y, dydt)?;
+        self.quadrature_rhs(t, y, dq)
+    }
+
+    /// Whether [`OdeSystem::quadrature_jacobian`] is implemented.
+    fn has_quadrature_jacobian(&self) -> bool {
+        false
+    }
+
+    /// ∂g/∂y (`num_quadratures` × `dim`, column-major, zeroed before the call), for methods
+    /// whose stages use the Jacobian of the whole system (Rosenbrock).
+    fn quadrature_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        jac: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        let _ = (t, y, jac);
+        Err(CallbackError::Fatal(
+            "this problem has no analytic quadrature Jacobian".into(),
+        ))
+    }
+
+    /// States and quadratures: the length of [`super::Integrator::y`].
+    fn total_dim(&self) -> usize {
+        self.dim() + self.num_quadratures()
+    }
 }
 
 impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
@@ -120,6 +175,32 @@ impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
     }
     fn roots(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
         (**self).roots(t, y, g)
+    }
+    fn num_quadratures(&self) -> usize {
+        (**self).num_quadratures()
+    }
+    fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
+        (**self).quadrature_rhs(t, y, dq)
+    }
+    fn rhs_with_quadratures(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dydt: &mut [f64],
+        dq: &mut [f64],
+    ) -> CallbackResult {
+        (**self).rhs_with_quadratures(t, y, dydt, dq)
+    }
+    fn has_quadrature_jacobian(&self) -> bool {
+        (**self).has_quadrature_jacobian()
+    }
+    fn quadrature_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        jac: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        (**self).quadrature_jacobian(t, y, jac)
     }
 }
 
