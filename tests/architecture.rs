@@ -52,6 +52,34 @@ impl OdeSystem for Counting {
         self.roots.set(self.roots.get() + 1);
         self.model.roots(t, y, g)
     }
+    fn num_quadratures(&self) -> usize {
+        self.model.num_quadratures()
+    }
+    fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
+        self.rhs.set(self.rhs.get() + 1);
+        self.model.quadrature_rhs(t, y, dq)
+    }
+    fn rhs_with_quadratures(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dy: &mut [f64],
+        dq: &mut [f64],
+    ) -> CallbackResult {
+        self.rhs.set(self.rhs.get() + 1);
+        self.model.rhs_with_quadratures(t, y, dy, dq)
+    }
+    fn has_quadrature_jacobian(&self) -> bool {
+        self.model.has_quadrature_jacobian()
+    }
+    fn quadrature_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        j: nalgebra::DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        self.model.quadrature_jacobian(t, y, j)
+    }
 }
 
 impl HybridSystem for Counting {

@@ -153,11 +153,12 @@ impl OdeSystem for Poisoned {
     }
 }
 
-fn poisoned() -> (Poisoned, [f64; evsim::model::N_STATES]) {
+/// The two dynamic states only (the wrapper declares no quadratures).
+fn poisoned() -> (Poisoned, [f64; 2]) {
     let profile = StickProfile::seed();
     let mut inner = EvModel::new(Params::default(), Variants::default(), &profile).unwrap();
     inner.set_segment(&profile.segments(62.0)[1]);
-    let y0 = inner.initial_state();
+    let y0 = [0.0; 2];
     (
         Poisoned {
             inner,
@@ -169,7 +170,7 @@ fn poisoned() -> (Poisoned, [f64; evsim::model::N_STATES]) {
 }
 
 fn run_until_error(integ: &mut dyn Integrator<Problem = Poisoned>) -> SolverError {
-    integ.reinit(2.0, &[0.0; evsim::model::N_STATES]).unwrap();
+    integ.reinit(2.0, &[0.0; 2]).unwrap();
     integ.set_stop_time(12.0).unwrap();
     for _ in 0..100_000 {
         match integ.step() {

@@ -22,9 +22,11 @@
 //! makes the relative tolerance apply to what users read. The right-hand side and the
 //! Jacobian are unchanged (the offset is a constant).
 //!
-//! The last six states are quadratures (they feed nothing back). Integrating them with the
-//! dynamics puts them under the same error control, which is what makes the energy-balance
-//! check and the charge totals accurate, at the cost of seven extra (cheap) components.
+//! Only the first two are states ([`OdeSystem::dim`] is 2); distance and the six books
+//! feed nothing back and are quadratures ([`OdeSystem::num_quadratures`] is 7). A backend
+//! with native quadratures keeps them out of its Newton system; for one without, the driver
+//! presents them as states. Either way every vector the driver and the observers see is the
+//! full one, laid out as in the table.
 
 mod hybrid;
 mod params;
@@ -386,28 +388,66 @@ impl EvModel {
     }
 }
 
+/// The pieces of the Jacobian shared by ∂f/∂y and ∂g/∂y.
+struct Slopes {
+    pt: Point,
+    /// ∂i/∂q and ∂i/∂p11.
+    di_dq: f64,
+    di_dp: f64,
+    /// ∂ω_w/∂p11 and ∂ω_m/∂p11.
+    dww: f64,
+    dwm: f64,
+    /// ∂φ/∂p11.
+    dphi_dp: f64,
+}
+
+impl EvModel {
+    fn slopes(&self, t: f64, y: &[f64]) -> Slopes {
+        let p = &self.params;
+        let pt = self.point(t, y);
+        // The same reciprocals and band test as the right-hand side, so the Jacobian switches
+        // exactly where sat() does.
+        let dww = self.inv.mass_tire_radius;
+        let dwm = dww / pt.ratio;
+        let (di_dq, di_dp) = if self.mode.battery_connected {
+            let de1 = match self.variants.battery_voltage {
+                BatteryVoltage::Seed => 1.0 / self.cb,
+                BatteryVoltage::Consistent => -1.0 / self.cb,
+            };
+            (de1 / self.r, -p.torque_constant * dwm / self.r)
+        } else {
+            (0.0, 0.0)
+        };
+        let dphi_dp = if self.mode.brakes_applied && (pt.omega_w * self.inv.delta).abs() < 1.0 {
+            p.brake_torque * self.inv.delta * dww
+        } else {
+            0.0
+        };
+        Slopes {
+            pt,
+            di_dq,
+            di_dp,
+            dww,
+            dwm,
+            dphi_dp,
+        }
+    }
+}
+
+/// Offset of the first quadrature in the full vector.
+const Q0: usize = DISTANCE;
+
 impl OdeSystem for EvModel {
+    /// The two dynamic states, `q1 − q10` and `p11`.
     fn dim(&self) -> usize {
-        N_STATES
+        2
     }
 
     /// Eqs. (13)–(14) in the form `q̇1 = i`, `ṗ11 = (α i − b ω_m)/(m r_t) − (b ω_w + φ)/r_t`,
-    /// which expands to the printed equations, plus the quadratures.
+    /// which expands to the printed equations.
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
-        let p = &self.params;
         let pt = self.point(t, y);
-        let (alpha, b, inv_rt) = (p.torque_constant, p.viscous_friction, self.inv.tire_radius);
-        let i = pt.current;
-        dy[NET_CHARGE] = i;
-        dy[MOMENTUM] =
-            ((alpha * i - b * pt.omega_m) * pt.inv_ratio - (b * pt.omega_w + pt.brake)) * inv_rt;
-        dy[DISTANCE] = y[MOMENTUM] * self.inv.mass;
-        dy[DRAWN] = i.max(0.0);
-        dy[REGENERATED] = (-i).max(0.0);
-        dy[E_RESISTANCE] = i * i * self.r;
-        dy[E_MOTOR_FRICTION] = b * pt.omega_m * pt.omega_m;
-        dy[E_WHEEL_FRICTION] = b * pt.omega_w * pt.omega_w;
-        dy[E_BRAKE] = pt.brake * pt.omega_w;
+        self.fill_states(&pt, dy);
         Ok(())
     }
 
@@ -423,47 +463,14 @@ impl OdeSystem for EvModel {
         mut j: DMatrixViewMut<'_, f64>,
     ) -> CallbackResult {
         let p = &self.params;
-        let pt = self.point(t, y);
-        let (alpha, b, rt, mass) = (p.torque_constant, p.viscous_friction, p.tire_radius, p.mass);
-        let m = pt.ratio;
-        // ∂ω_w/∂p and ∂ω_m/∂p.
-        // The same reciprocals and band test as the right-hand side, so the Jacobian switches
-        // exactly where sat() does.
-        let dww = self.inv.mass_tire_radius;
-        let dwm = dww / m;
-        let (di_dq, di_dp) = if self.mode.battery_connected {
-            let de1 = match self.variants.battery_voltage {
-                BatteryVoltage::Seed => 1.0 / self.cb,
-                BatteryVoltage::Consistent => -1.0 / self.cb,
-            };
-            (de1 / self.r, -alpha * dwm / self.r)
-        } else {
-            (0.0, 0.0)
-        };
-        let dphi_dp = if self.mode.brakes_applied && (pt.omega_w * self.inv.delta).abs() < 1.0 {
-            p.brake_torque * self.inv.delta * dww
-        } else {
-            0.0
-        };
-        let i = pt.current;
-        j[(NET_CHARGE, NET_CHARGE)] = di_dq;
-        j[(NET_CHARGE, MOMENTUM)] = di_dp;
-        j[(MOMENTUM, NET_CHARGE)] = alpha * di_dq / (m * rt);
-        j[(MOMENTUM, MOMENTUM)] = (alpha * di_dp - b * dwm) / (m * rt) - (b * dww + dphi_dp) / rt;
-        j[(DISTANCE, MOMENTUM)] = 1.0 / mass;
-        let (pos, neg) = (
-            if i > 0.0 { 1.0 } else { 0.0 },
-            if i < 0.0 { 1.0 } else { 0.0 },
-        );
-        j[(DRAWN, NET_CHARGE)] = pos * di_dq;
-        j[(DRAWN, MOMENTUM)] = pos * di_dp;
-        j[(REGENERATED, NET_CHARGE)] = -neg * di_dq;
-        j[(REGENERATED, MOMENTUM)] = -neg * di_dp;
-        j[(E_RESISTANCE, NET_CHARGE)] = 2.0 * i * self.r * di_dq;
-        j[(E_RESISTANCE, MOMENTUM)] = 2.0 * i * self.r * di_dp;
-        j[(E_MOTOR_FRICTION, MOMENTUM)] = 2.0 * b * pt.omega_m * dwm;
-        j[(E_WHEEL_FRICTION, MOMENTUM)] = 2.0 * b * pt.omega_w * dww;
-        j[(E_BRAKE, MOMENTUM)] = dphi_dp * pt.omega_w + pt.brake * dww;
+        let (alpha, b, rt) = (p.torque_constant, p.viscous_friction, p.tire_radius);
+        let d = self.slopes(t, y);
+        let m = d.pt.ratio;
+        j[(NET_CHARGE, NET_CHARGE)] = d.di_dq;
+        j[(NET_CHARGE, MOMENTUM)] = d.di_dp;
+        j[(MOMENTUM, NET_CHARGE)] = alpha * d.di_dq / (m * rt);
+        j[(MOMENTUM, MOMENTUM)] =
+            (alpha * d.di_dp - b * d.dwm) / (m * rt) - (b * d.dww + d.dphi_dp) / rt;
         Ok(())
     }
 
@@ -477,6 +484,84 @@ impl OdeSystem for EvModel {
             g.copy_from_slice(&self.saturation_edges(y));
         }
         Ok(())
+    }
+
+    /// Distance and the six charge and energy books.
+    fn num_quadratures(&self) -> usize {
+        N_STATES - Q0
+    }
+
+    fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
+        let pt = self.point(t, y);
+        self.fill_quadratures(&pt, y, dq);
+        Ok(())
+    }
+
+    fn rhs_with_quadratures(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dy: &mut [f64],
+        dq: &mut [f64],
+    ) -> CallbackResult {
+        let pt = self.point(t, y);
+        self.fill_states(&pt, dy);
+        self.fill_quadratures(&pt, y, dq);
+        Ok(())
+    }
+
+    fn has_quadrature_jacobian(&self) -> bool {
+        true
+    }
+
+    fn quadrature_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        let p = &self.params;
+        let b = p.viscous_friction;
+        let d = self.slopes(t, y);
+        let (pt, i) = (&d.pt, d.pt.current);
+        let (pos, neg) = (
+            if i > 0.0 { 1.0 } else { 0.0 },
+            if i < 0.0 { 1.0 } else { 0.0 },
+        );
+        j[(DISTANCE - Q0, MOMENTUM)] = 1.0 / p.mass;
+        j[(DRAWN - Q0, NET_CHARGE)] = pos * d.di_dq;
+        j[(DRAWN - Q0, MOMENTUM)] = pos * d.di_dp;
+        j[(REGENERATED - Q0, NET_CHARGE)] = -neg * d.di_dq;
+        j[(REGENERATED - Q0, MOMENTUM)] = -neg * d.di_dp;
+        j[(E_RESISTANCE - Q0, NET_CHARGE)] = 2.0 * i * self.r * d.di_dq;
+        j[(E_RESISTANCE - Q0, MOMENTUM)] = 2.0 * i * self.r * d.di_dp;
+        j[(E_MOTOR_FRICTION - Q0, MOMENTUM)] = 2.0 * b * pt.omega_m * d.dwm;
+        j[(E_WHEEL_FRICTION - Q0, MOMENTUM)] = 2.0 * b * pt.omega_w * d.dww;
+        j[(E_BRAKE - Q0, MOMENTUM)] = d.dphi_dp * pt.omega_w + pt.brake * d.dww;
+        Ok(())
+    }
+}
+
+impl EvModel {
+    fn fill_states(&self, pt: &Point, dy: &mut [f64]) {
+        let p = &self.params;
+        let (alpha, b, inv_rt) = (p.torque_constant, p.viscous_friction, self.inv.tire_radius);
+        let i = pt.current;
+        dy[NET_CHARGE] = i;
+        dy[MOMENTUM] =
+            ((alpha * i - b * pt.omega_m) * pt.inv_ratio - (b * pt.omega_w + pt.brake)) * inv_rt;
+    }
+
+    fn fill_quadratures(&self, pt: &Point, y: &[f64], dq: &mut [f64]) {
+        let b = self.params.viscous_friction;
+        let i = pt.current;
+        dq[DISTANCE - Q0] = y[MOMENTUM] * self.inv.mass;
+        dq[DRAWN - Q0] = i.max(0.0);
+        dq[REGENERATED - Q0] = (-i).max(0.0);
+        dq[E_RESISTANCE - Q0] = i * i * self.r;
+        dq[E_MOTOR_FRICTION - Q0] = b * pt.omega_m * pt.omega_m;
+        dq[E_WHEEL_FRICTION - Q0] = b * pt.omega_w * pt.omega_w;
+        dq[E_BRAKE - Q0] = pt.brake * pt.omega_w;
     }
 }
 
@@ -508,7 +593,10 @@ mod tests {
         for v in variants {
             for angles in [(10.0, 30.0), (0.0, 0.0), (-10.0, -30.0)] {
                 for p11 in [350.0, -80.0, 0.01, -0.005] {
-                    let mut m = model_on(angles, v);
+                    // States and quadratures as one system: ∂f/∂y and ∂g/∂y together.
+                    let mut m =
+                        crate::ode::Counted::with_quadratures_as_states(model_on(angles, v));
+                    assert_eq!(m.dim(), N_STATES);
                     let y = [37.0, p11, 12.0, 40.0, 3.0, 100.0, 10.0, 5.0, 2.0];
                     let t = 0.4;
                     let mut jac = nalgebra::DMatrix::<f64>::zeros(N_STATES, N_STATES);

@@ -1,6 +1,8 @@
-//! [`Counted`]: the one place where model evaluations are counted. The driver integrates a
-//! `Counted<S>`, so every evaluation — the backend's, the event locator's, the step-end
-//! derivative an observer asks for — goes through it, and [`Evaluations`] is the truth.
+//! [`Counted`]: the system as the driver hands it to a backend. It is the one place where
+//! model evaluations are counted: every evaluation — the backend's, the event locator's, the
+//! step-end derivative an observer asks for — goes through it, so [`Evaluations`] is the
+//! truth. For a backend without native quadratures it also presents the system's
+//! quadratures as ordinary states ([`Counted::with_quadratures_as_states`]).
 
 use nalgebra::DMatrixViewMut;
 use serde::Serialize;
@@ -32,6 +34,8 @@ pub struct Evaluations {
 pub struct Counted<S> {
     inner: S,
     counts: Evaluations,
+    /// Present the quadratures as states (for backends without native quadratures).
+    quadratures_as_states: bool,
 }
 
 impl<S> Counted<S> {
@@ -40,6 +44,18 @@ impl<S> Counted<S> {
         Counted {
             inner,
             counts: Evaluations::default(),
+            quadratures_as_states: false,
+        }
+    }
+
+    /// Count the evaluations of `inner`, and present its quadratures as ordinary states:
+    /// `dim()` is the inner system's [`OdeSystem::total_dim`], the right-hand side fills
+    /// both, and the Jacobian is `[[∂f/∂y, 0], [∂g/∂y, 0]]`. The vector the backend sees is
+    /// the same (states, then quadratures), so nothing else changes.
+    pub fn with_quadratures_as_states(inner: S) -> Self {
+        Counted {
+            quadratures_as_states: true,
+            ..Counted::new(inner)
         }
     }
 
@@ -64,29 +80,58 @@ impl<S> Counted<S> {
     }
 }
 
+impl<S: OdeSystem> Counted<S> {
+    /// The inner system's states, when the quadratures are presented as states.
+    fn split(&self) -> Option<usize> {
+        (self.quadratures_as_states && self.inner.num_quadratures() > 0).then(|| self.inner.dim())
+    }
+}
+
 impl<S: OdeSystem> OdeSystem for Counted<S> {
     fn dim(&self) -> usize {
-        self.inner.dim()
+        match self.split() {
+            Some(_) => self.inner.total_dim(),
+            None => self.inner.dim(),
+        }
     }
     fn rhs(&mut self, t: f64, y: &[f64], dydt: &mut [f64]) -> CallbackResult {
         self.counts.rhs += 1;
-        self.inner.rhs(t, y, dydt)
+        match self.split() {
+            Some(n) => {
+                let (dy, dq) = dydt.split_at_mut(n);
+                self.inner.rhs_with_quadratures(t, &y[..n], dy, dq)
+            }
+            None => self.inner.rhs(t, y, dydt),
+        }
     }
     fn has_jacobian(&self) -> bool {
         self.inner.has_jacobian()
+            && (self.split().is_none() || self.inner.has_quadrature_jacobian())
     }
     fn jacobian(
         &mut self,
         t: f64,
         y: &[f64],
         fy: &[f64],
-        jac: DMatrixViewMut<'_, f64>,
+        mut jac: DMatrixViewMut<'_, f64>,
     ) -> CallbackResult {
         self.counts.jacobian += 1;
-        self.inner.jacobian(t, y, fy, jac)
+        match self.split() {
+            Some(n) => {
+                let nq = self.inner.num_quadratures();
+                self.inner
+                    .jacobian(t, &y[..n], &fy[..n], jac.view_mut((0, 0), (n, n)))?;
+                self.counts.quadrature_jacobian += 1;
+                self.inner
+                    .quadrature_jacobian(t, &y[..n], jac.view_mut((n, 0), (nq, n)))
+            }
+            None => self.inner.jacobian(t, y, fy, jac),
+        }
     }
     fn has_time_derivative(&self) -> bool {
-        self.inner.has_time_derivative()
+        // ∂g/∂t is not part of the interface: with quadratures as states, a backend that
+        // needs ∂f/∂t takes difference quotients.
+        self.inner.has_time_derivative() && self.split().is_none()
     }
     fn time_derivative(
         &mut self,
@@ -103,10 +148,14 @@ impl<S: OdeSystem> OdeSystem for Counted<S> {
     }
     fn roots(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
         self.counts.roots += 1;
-        self.inner.roots(t, y, g)
+        let n = self.inner.dim();
+        self.inner.roots(t, &y[..n], g)
     }
     fn num_quadratures(&self) -> usize {
-        self.inner.num_quadratures()
+        match self.split() {
+            Some(_) => 0,
+            None => self.inner.num_quadratures(),
+        }
     }
     fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
         self.counts.quadratures += 1;

@@ -251,7 +251,8 @@ pub fn integrate<S: HybridSystem>(
     let t0 = *system.schedule().first().ok_or_else(|| {
         SolverError::invalid("schedule", "(empty)", "needs a start and an end")
     })?;
-    let system = Counted::new(system);
+    // Neither backend has native quadratures yet: they integrate them as states.
+    let system = Counted::with_quadratures_as_states(system);
     match config {
         BackendConfig::Rk45(c) => {
             let integ = Rk45::new(system, t0, y0, c)?;
