@@ -12,6 +12,8 @@
 //! - [`cvode`] (feature `sundials`, on by default): a safe wrapper around CVODE — the only
 //!   module with `unsafe` code;
 //! - [`rk45`]: Hairer's DOPRI5, natively; it needs no C library;
+//! - [`rodas`]: Rodas5P, a native L-stable Rosenbrock method of order 5 for stiff problems,
+//!   with vectors and LU on fixed-size arrays for small systems ([`storage`]);
 //! - [`model`]: the EV's equations, parameters, stick profile and outputs — an
 //!   [`ode::OdeSystem`] that knows nothing about backends;
 //! - [`sim`]: the hybrid simulation (segments with frozen modes, brake-band events,
@@ -54,8 +56,10 @@ pub mod plot;
 pub mod reference;
 pub mod report;
 pub mod rk45;
+pub mod rodas;
 pub mod scenario;
 pub mod sim;
+pub mod storage;
 pub mod study;
 
 pub use error::{Error, Result};

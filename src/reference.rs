@@ -240,3 +240,155 @@ impl OdeSystem for GrazingOscillator {
         Ok(())
     }
 }
+
+/// Van der Pol's equation in the stiff scaled form of Hairer–Wanner (*Solving ODEs II*,
+/// Sec. IV.10) and the Bari IVP test set (Mazzia–Magherini, problem VDPOL):
+/// `y1' = y2`, `y2' = ((1 − y1²) y2 − y1) / ε` on `[0, 2]`, `y(0) = (2, 0)`.
+#[derive(Debug, Clone, Copy)]
+pub struct VanDerPol {
+    /// ε (1e-6 in the test set; μ = 1/√ε = 1000).
+    pub epsilon: f64,
+}
+
+impl VanDerPol {
+    /// The test set's start.
+    pub const Y0: [f64; 2] = [2.0, 0.0];
+    /// The test set's end of the interval.
+    pub const T_END: f64 = 2.0;
+    /// The test set's reference solution at `T_END` for ε = 1e-6 (RADAU in quadruple
+    /// precision, rtol = atol = 1.1e-18).
+    #[allow(clippy::excessive_precision)]
+    pub const REFERENCE: [f64; 2] = [0.1706167732170483e1, -0.8928097010247975e0];
+}
+
+impl OdeSystem for VanDerPol {
+    fn dim(&self) -> usize {
+        2
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        dy[0] = y[1];
+        dy[1] = ((1.0 - y[0] * y[0]) * y[1] - y[0]) / self.epsilon;
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        y: &[f64],
+        _fy: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        j[(0, 1)] = 1.0;
+        j[(1, 0)] = (-2.0 * y[0] * y[1] - 1.0) / self.epsilon;
+        j[(1, 1)] = (1.0 - y[0] * y[0]) / self.epsilon;
+        Ok(())
+    }
+    /// Autonomous: ∂f/∂t = 0 (left as zeroed).
+    fn has_time_derivative(&self) -> bool {
+        true
+    }
+    fn time_derivative(&mut self, _: f64, _: &[f64], _: &[f64], _: &mut [f64]) -> CallbackResult {
+        Ok(())
+    }
+}
+
+/// Robertson's chemical kinetics (problem ROBER of the Bari IVP test set; Hairer–Wanner II,
+/// Sec. IV.10): `y1' = −0.04 y1 + 1e4 y2 y3`, `y3' = 3e7 y2²`, `y2'` the balance, from
+/// `(1, 0, 0)`. Mass `y1 + y2 + y3 = 1` is conserved.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct Robertson;
+
+impl Robertson {
+    /// The start.
+    pub const Y0: [f64; 3] = [1.0, 0.0, 0.0];
+    /// The test set's end of the interval.
+    pub const T_END: f64 = 1e11;
+    /// The test set's reference solution at `T_END`.
+    #[allow(clippy::excessive_precision)]
+    pub const REFERENCE: [f64; 3] = [
+        0.2083340149701255e-07,
+        0.8333360770334713e-13,
+        0.9999999791665050e+00,
+    ];
+}
+
+impl OdeSystem for Robertson {
+    fn dim(&self) -> usize {
+        3
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        let (slow, fast) = (0.04 * y[0], 1e4 * y[1] * y[2]);
+        let third = 3e7 * y[1] * y[1];
+        dy[0] = -slow + fast;
+        dy[1] = slow - fast - third;
+        dy[2] = third;
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        y: &[f64],
+        _fy: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        j[(0, 0)] = -0.04;
+        j[(0, 1)] = 1e4 * y[2];
+        j[(0, 2)] = 1e4 * y[1];
+        j[(1, 0)] = 0.04;
+        j[(1, 1)] = -1e4 * y[2] - 6e7 * y[1];
+        j[(1, 2)] = -1e4 * y[1];
+        j[(2, 1)] = 6e7 * y[1];
+        Ok(())
+    }
+    /// Autonomous: ∂f/∂t = 0 (left as zeroed).
+    fn has_time_derivative(&self) -> bool {
+        true
+    }
+    fn time_derivative(&mut self, _: f64, _: &[f64], _: &[f64], _: &mut [f64]) -> CallbackResult {
+        Ok(())
+    }
+}
+
+/// A non-autonomous linear problem with a known solution: `y' = λ (y − sin t) + cos t`
+/// (Prothero–Robinson), `y(t) = sin t` from `y(0) = 0` for any λ; λ ≪ 0 makes it stiff
+/// without changing the solution. ∂f/∂t = −λ cos t − sin t.
+#[derive(Debug, Clone, Copy)]
+pub struct ProtheroRobinson {
+    /// λ (negative).
+    pub lambda: f64,
+}
+
+impl OdeSystem for ProtheroRobinson {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        dy[0] = self.lambda * (y[0] - t.sin()) + t.cos();
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        true
+    }
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        _y: &[f64],
+        _fy: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        j[(0, 0)] = self.lambda;
+        Ok(())
+    }
+    fn has_time_derivative(&self) -> bool {
+        true
+    }
+    fn time_derivative(&mut self, t: f64, _y: &[f64], _fy: &[f64], dfdt: &mut [f64]) -> CallbackResult {
+        dfdt[0] = -self.lambda * t.cos() - t.sin();
+        Ok(())
+    }
+}

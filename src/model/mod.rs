@@ -432,6 +432,51 @@ impl OdeSystem for EvModel {
         Ok(())
     }
 
+    fn has_time_derivative(&self) -> bool {
+        true
+    }
+
+    /// θ ramps at θ̇ on the segment, so ∂f/∂t = ∂f/∂m · dm/dθ · θ̇: non-zero only where the
+    /// ratio follows θ (θ > 0) and θ is not clamped at the segment's ends.
+    fn time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        _fy: &[f64],
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
+        let unclamped = self.segment.theta0 + (t - self.segment.t0) * self.theta_rate;
+        let ramping = unclamped >= self.theta_range.0 && unclamped <= self.theta_range.1;
+        if self.mode.sign != StickSign::Positive || !ramping || self.theta_rate == 0.0 {
+            return Ok(());
+        }
+        let p = &self.params;
+        let pt = self.point(t, y);
+        let (alpha, b, m) = (p.torque_constant, p.viscous_friction, pt.ratio);
+        let dm_dt = self.inv.ratio_per_degree * self.theta_rate;
+        // ∂/∂m of ω_m = ω_w/m and of i = (e1 − α ω_m)/R.
+        let dwm = -pt.omega_m * pt.inv_ratio;
+        let di = if self.mode.battery_connected {
+            -alpha * dwm * self.inv.r
+        } else {
+            0.0
+        };
+        let i = pt.current;
+        let torque = alpha * i - b * pt.omega_m;
+        dfdt[CHARGE_DRAWN] = di * dm_dt;
+        dfdt[MOMENTUM] =
+            ((alpha * di - b * dwm) / m - torque / (m * m)) * self.inv.tire_radius * dm_dt;
+        let (pos, neg) = (
+            if i > 0.0 { 1.0 } else { 0.0 },
+            if i < 0.0 { 1.0 } else { 0.0 },
+        );
+        dfdt[DRAWN] = pos * di * dm_dt;
+        dfdt[REGENERATED] = -neg * di * dm_dt;
+        dfdt[E_RESISTANCE] = 2.0 * i * self.r * di * dm_dt;
+        dfdt[E_MOTOR_FRICTION] = 2.0 * b * pt.omega_m * dwm * dm_dt;
+        Ok(())
+    }
+
     fn num_roots(&self) -> usize {
         2
     }
@@ -496,6 +541,50 @@ mod tests {
                             assert!(
                                 (fd - an).abs() <= 1e-5 * scale,
                                 "{v:?} θ {angles:?} p {p11}: J[{row},{col}] analytic {an} vs fd {fd}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// ∂f/∂t against central differences in t, on ramps up and down, a constant stick,
+    /// coasting and braking.
+    #[test]
+    fn time_derivative_matches_finite_differences() {
+        for cutoff in [Cutoff::Zero, Cutoff::NonPositive] {
+            let v = Variants {
+                battery_voltage: BatteryVoltage::Seed,
+                cutoff,
+            };
+            for angles in [(10.0, 40.0), (45.0, 0.0), (30.0, 30.0), (0.0, 0.0), (-5.0, -45.0)] {
+                for p11 in [350.0, -80.0, 0.01] {
+                    let mut m = model_on(angles, v);
+                    let y = [37.0, p11, 12.0, 40.0, 3.0, 100.0, 10.0, 5.0, 2.0];
+                    let mut f0 = [0.0; N_STATES];
+                    for t in [0.1, 0.5, 0.9] {
+                        m.rhs(t, &y, &mut f0).unwrap();
+                        let mut an = [0.0; N_STATES];
+                        m.time_derivative(t, &y, &f0, &mut an).unwrap();
+                        // Central differences at h and h/2, Richardson-extrapolated: O(h⁴).
+                        let h = 1e-3;
+                        let central = |m: &mut EvModel, h: f64| {
+                            let (mut fp, mut fm) = ([0.0; N_STATES], [0.0; N_STATES]);
+                            m.rhs(t + h, &y, &mut fp).unwrap();
+                            m.rhs(t - h, &y, &mut fm).unwrap();
+                            std::array::from_fn::<f64, N_STATES, _>(|k| (fp[k] - fm[k]) / (2.0 * h))
+                        };
+                        let (d1, d2) = (central(&mut m, h), central(&mut m, h / 2.0));
+                        for k in 0..N_STATES {
+                            let fd = (4.0 * d2[k] - d1[k]) / 3.0;
+                            // The rounding of f itself over the differences.
+                            let rounding = 8.0 * f64::EPSILON * f0[k].abs() / h;
+                            let scale = an[k].abs().max(fd.abs());
+                            assert!(
+                                (fd - an[k]).abs() <= 1e-7 * scale + rounding + 1e-12,
+                                "{v:?} θ {angles:?} p {p11} t {t}: df[{k}]/dt analytic {} vs fd {fd}",
+                                an[k]
                             );
                         }
                     }
