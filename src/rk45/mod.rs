@@ -5,20 +5,26 @@
 //! The control logic follows `dopri5.f` (Hairer & Wanner) line by line, so its step and
 //! evaluation counts match the published ones (the Arenstorf test in `tests/rk45.rs`).
 //! Integration runs forward in time.
+//!
+//! Storage is generic ([`crate::storage`]): [`Rk45::new`] keeps the stages on the heap for any
+//! dimension, [`Rk45::new_fixed`] in arrays of a const-generic length N (no heap allocation,
+//! loops of known length). The arithmetic is the same operation for operation, so both give
+//! bit-identical results.
 
 mod tableau;
 
 use crate::ode::{
     CallbackError, Integrator, OdeSystem, SolverError, Stats, StepControl, StepOutcome, Tolerances,
 };
+use crate::storage::{Buffer, Fixed, Heap, Storage};
 use tableau::{A, C, D, E};
 
 use std::cell::RefCell;
 
 /// Hairer's `RCONT` for the last accepted step, and whether it is up to date.
 #[derive(Debug, Clone)]
-struct DenseCache {
-    rcont: [Vec<f64>; 5],
+struct DenseCache<V> {
+    rcont: [V; 5],
     ready: bool,
 }
 
@@ -55,24 +61,25 @@ impl Default for Rk45Config {
     }
 }
 
-/// The Dormand–Prince integrator over a problem `P`.
-pub struct Rk45<P: OdeSystem> {
+/// The Dormand–Prince integrator over a problem `P`, with vectors in storage `S`
+/// ([`Heap`] by default; [`Fixed<N>`] through [`Rk45::new_fixed`]).
+pub struct Rk45<P: OdeSystem, S: Storage = Heap> {
     problem: P,
     config: Rk45Config,
     n: usize,
     t: f64,
-    y: Vec<f64>,
+    y: S::Vector,
     /// Stage derivatives; `k[0]` is f(t, y) at the current point (FSAL).
-    k: [Vec<f64>; 7],
-    y_stage: Vec<f64>,
-    y_new: Vec<f64>,
-    y_err: Vec<f64>,
+    k: [S::Vector; 7],
+    y_stage: S::Vector,
+    y_new: S::Vector,
+    y_err: S::Vector,
     /// Dense-output coefficients of the last accepted step (Hairer's `RCONT`), computed on
     /// the first request through `&self` (most steps are never interpolated).
-    dense: RefCell<DenseCache>,
+    dense: RefCell<DenseCache<S::Vector>>,
     last_stage_failure: Option<(f64, CallbackError)>,
     /// Absolute tolerance per component.
-    atol: Vec<f64>,
+    atol: S::Vector,
     t_old: f64,
     h_old: f64,
     /// Step size to try next; 0 before the first step (then Hairer's heuristic picks it).
@@ -88,15 +95,43 @@ pub struct Rk45<P: OdeSystem> {
 
 const UROUND: f64 = f64::EPSILON;
 
-impl<P: OdeSystem> Rk45<P> {
-    /// Create an integrator for `problem` from `(t0, y0)`.
+impl<P: OdeSystem> Rk45<P, Heap> {
+    /// Create an integrator for `problem` from `(t0, y0)`, any dimension, on the heap.
     pub fn new(problem: P, t0: f64, y0: &[f64], config: &Rk45Config) -> Result<Self, SolverError> {
+        Self::build(problem, t0, y0, config)
+    }
+}
+
+impl<P: OdeSystem, const N: usize> Rk45<P, Fixed<N>> {
+    /// Create an integrator for a problem of exactly `N` states from `(t0, y0)`, with every
+    /// stage in arrays of length N (no heap allocation while stepping).
+    pub fn new_fixed(
+        problem: P,
+        t0: f64,
+        y0: &[f64; N],
+        config: &Rk45Config,
+    ) -> Result<Self, SolverError> {
+        Self::build(problem, t0, y0, config)
+    }
+}
+
+impl<P: OdeSystem, S: Storage> Rk45<P, S> {
+    fn build(problem: P, t0: f64, y0: &[f64], config: &Rk45Config) -> Result<Self, SolverError> {
         let n = problem.dim();
         if n == 0 {
             return Err(SolverError::invalid(
                 "dimension",
                 0,
                 "the problem has no states",
+            ));
+        }
+        if let Some(fixed) = S::FIXED
+            && fixed != n
+        {
+            return Err(SolverError::invalid(
+                "dimension",
+                n,
+                format!("this integrator holds exactly {fixed} states"),
             ));
         }
         config.tolerances.validate(n)?;
@@ -124,8 +159,12 @@ impl<P: OdeSystem> Rk45<P> {
                 "must be finite and > 1",
             ));
         }
-        let zeros = || vec![0.0; n];
-        let mut me = Rk45 {
+        let zeros = || S::Vector::zeroed(n);
+        let mut atol = zeros();
+        for (i, a) in atol.as_mut_slice().iter_mut().enumerate() {
+            *a = config.tolerances.atol.get(i);
+        }
+        let mut me = Self {
             problem,
             config: config.clone(),
             n,
@@ -140,7 +179,7 @@ impl<P: OdeSystem> Rk45<P> {
                 ready: false,
             }),
             last_stage_failure: None,
-            atol: (0..n).map(|i| config.tolerances.atol.get(i)).collect(),
+            atol,
             t_old: t0,
             h_old: 0.0,
             h: 0.0,
@@ -157,22 +196,29 @@ impl<P: OdeSystem> Rk45<P> {
     }
 
     fn atol(&self, i: usize) -> f64 {
-        self.atol[i]
+        self.atol.as_slice()[i]
+    }
+
+    /// The dimension, a compile-time constant for [`Fixed<N>`].
+    #[inline(always)]
+    fn dim(&self) -> usize {
+        S::dim(self.n)
     }
 
     /// Evaluate the right-hand side into `k[stage]` at `(t, y_or_stage)`.
     fn eval(&mut self, stage: usize, t: f64, use_stage: bool) -> Result<(), CallbackError> {
         self.stats.rhs_evals += 1;
         let y = if use_stage {
-            &self.y_stage
+            self.y_stage.as_slice()
         } else {
-            &self.y_new
+            self.y_new.as_slice()
         };
-        self.problem.rhs(t, y, &mut self.k[stage])?;
-        if let Some(i) = self.k[stage].iter().position(|v| !v.is_finite()) {
+        let k = self.k[stage].as_mut_slice();
+        self.problem.rhs(t, y, k)?;
+        if let Some(i) = k.iter().position(|v| !v.is_finite()) {
             return Err(CallbackError::Recoverable(format!(
                 "non-finite derivative dy[{i}]/dt = {}",
-                self.k[stage][i]
+                k[i]
             )));
         }
         Ok(())
@@ -192,13 +238,15 @@ impl<P: OdeSystem> Rk45<P> {
     fn start(&mut self) -> Result<(), SolverError> {
         let t = self.t;
         self.stats.rhs_evals += 1;
-        let rhs = self.problem.rhs(t, &self.y, &mut self.k[0]);
+        let rhs = self
+            .problem
+            .rhs(t, self.y.as_slice(), self.k[0].as_mut_slice());
         rhs.map_err(|source| SolverError::Callback {
             what: "right-hand side",
             t,
             source,
         })?;
-        if self.k[0].iter().any(|v| !v.is_finite()) {
+        if self.k[0].as_slice().iter().any(|v| !v.is_finite()) {
             return Err(SolverError::NonFinite { t });
         }
         self.k1_fresh = true;
@@ -215,13 +263,14 @@ impl<P: OdeSystem> Rk45<P> {
     /// Hairer's `HINIT`: an explicit Euler step estimates the second derivative, and the step
     /// is chosen so that `h^5 · max(‖f‖, ‖y''‖) = 0.01`.
     fn initial_step(&mut self) -> Result<f64, SolverError> {
-        let n = self.n;
+        let n = self.dim();
         let h_max = self.h_max();
         let (mut dnf, mut dny) = (0.0, 0.0);
         for i in 0..n {
-            let sk = self.atol(i) + self.config.tolerances.rtol * self.y[i].abs();
-            dnf += (self.k[0][i] / sk).powi(2);
-            dny += (self.y[i] / sk).powi(2);
+            let yi = self.y.as_slice()[i];
+            let sk = self.atol(i) + self.config.tolerances.rtol * yi.abs();
+            dnf += (self.k[0].as_slice()[i] / sk).powi(2);
+            dny += (yi / sk).powi(2);
         }
         let mut h = if dnf <= 1e-10 || dny <= 1e-10 {
             1e-6
@@ -229,13 +278,19 @@ impl<P: OdeSystem> Rk45<P> {
             (dny / dnf).sqrt() * 0.01
         };
         h = h.min(h_max);
-        for i in 0..n {
-            self.y_stage[i] = self.y[i] + h * self.k[0][i];
+        {
+            let (y, k0) = (self.y.as_slice(), self.k[0].as_slice());
+            let ys = self.y_stage.as_mut_slice();
+            for i in 0..n {
+                ys[i] = y[i] + h * k0[i];
+            }
         }
         let t1 = self.t + h;
         self.stats.rhs_evals += 1;
         // k[1] is free before the first step: use it for f(t + h, y + h f).
-        let rhs = self.problem.rhs(t1, &self.y_stage, &mut self.k[1]);
+        let rhs = self
+            .problem
+            .rhs(t1, self.y_stage.as_slice(), self.k[1].as_mut_slice());
         rhs.map_err(|source| SolverError::Callback {
             what: "right-hand side",
             t: t1,
@@ -243,8 +298,8 @@ impl<P: OdeSystem> Rk45<P> {
         })?;
         let mut der2: f64 = 0.0;
         for i in 0..n {
-            let sk = self.atol(i) + self.config.tolerances.rtol * self.y[i].abs();
-            der2 += ((self.k[1][i] - self.k[0][i]) / sk).powi(2);
+            let sk = self.atol(i) + self.config.tolerances.rtol * self.y.as_slice()[i].abs();
+            der2 += ((self.k[1].as_slice()[i] - self.k[0].as_slice()[i]) / sk).powi(2);
         }
         let der2 = der2.sqrt() / h;
         let der12 = der2.abs().max(dnf.sqrt());
@@ -268,15 +323,15 @@ impl<P: OdeSystem> Rk45<P> {
             // y_s = y + h Σ_j a_sj k_j, as axpys over whole slices (no per-element indexing).
             let target_is_stage = s < 6;
             let dst = if target_is_stage {
-                &mut self.y_stage
+                self.y_stage.as_mut_slice()
             } else {
-                &mut self.y_new
+                self.y_new.as_mut_slice()
             };
-            dst.copy_from_slice(&self.y);
+            dst.copy_from_slice(self.y.as_slice());
             for (j, a) in A[s].iter().enumerate().take(s) {
                 if *a != 0.0 {
                     let c = h * a;
-                    for (d, kj) in dst.iter_mut().zip(&self.k[j]) {
+                    for (d, kj) in dst.iter_mut().zip(self.k[j].as_slice()) {
                         *d += c * kj;
                     }
                 }
@@ -299,18 +354,19 @@ impl<P: OdeSystem> Rk45<P> {
         }
         // Error estimate h Σ e_s k_s, weighted by atol + rtol max(|y|, |y_new|), into its own
         // buffer: the stiffness test still needs the stage-6 vector.
-        let y_err = &mut self.y_err;
+        let y_err = self.y_err.as_mut_slice();
         y_err.fill(0.0);
         for (s, ec) in E.iter().enumerate() {
             if *ec != 0.0 {
-                for (e, ks) in y_err.iter_mut().zip(&self.k[s]) {
+                for (e, ks) in y_err.iter_mut().zip(self.k[s].as_slice()) {
                     *e += ec * ks;
                 }
             }
         }
         let rtol = self.config.tolerances.rtol;
         let mut err = 0.0;
-        for (((e, y0), y1), a) in y_err.iter().zip(&self.y).zip(&self.y_new).zip(&self.atol) {
+        let (y, y_new, atol) = (self.y.as_slice(), self.y_new.as_slice(), self.atol.as_slice());
+        for (((e, y0), y1), a) in y_err.iter().zip(y).zip(y_new).zip(atol) {
             let sk = a + rtol * y0.abs().max(y1.abs());
             let r = h * e / sk;
             err += r * r;
@@ -323,10 +379,12 @@ impl<P: OdeSystem> Rk45<P> {
         if interval == 0 || !(self.stats.steps % interval == 0 || self.stiff_count > 0) {
             return;
         }
-        let (mut num, mut den) = (0.0, 0.0);
-        for i in 0..self.n {
-            num += (self.k[6][i] - self.k[5][i]).powi(2);
-            den += (self.y_new[i] - self.y_stage[i]).powi(2);
+        let (mut num, mut den): (f64, f64) = (0.0, 0.0);
+        let (k6, k5) = (self.k[6].as_slice(), self.k[5].as_slice());
+        let (y_new, y_stage) = (self.y_new.as_slice(), self.y_stage.as_slice());
+        for i in 0..self.dim() {
+            num += (k6[i] - k5[i]).powi(2);
+            den += (y_new[i] - y_stage[i]).powi(2);
         }
         let h_lambda = if den > 0.0 {
             h.abs() * (num / den).sqrt()
@@ -351,13 +409,20 @@ impl<P: OdeSystem> Rk45<P> {
     /// request: most steps are never interpolated. After the accepted step's FSAL swap the
     /// step's data is still in place until the next step: `y_new` holds the old y, `k[6]` the
     /// old f(t, y), `k[0]` the new one, `k[2..6]` the stages.
-    fn fill_dense_output(&self, cache: &mut DenseCache) {
+    fn fill_dense_output(&self, cache: &mut DenseCache<S::Vector>) {
         let h = self.h_old;
-        let (y_old, y1) = (&self.y_new, &self.y);
-        let (k1_old, k7) = (&self.k[6], &self.k[0]);
+        let (y_old, y1) = (self.y_new.as_slice(), self.y.as_slice());
+        let (k1_old, k7) = (self.k[6].as_slice(), self.k[0].as_slice());
         let [r0, r1, r2, r3, r4] = &mut cache.rcont;
+        let (r0, r1, r2, r3, r4) = (
+            r0.as_mut_slice(),
+            r1.as_mut_slice(),
+            r2.as_mut_slice(),
+            r3.as_mut_slice(),
+            r4.as_mut_slice(),
+        );
         r0.copy_from_slice(y_old);
-        for i in 0..self.n {
+        for i in 0..self.dim() {
             let ydiff = y1[i] - y_old[i];
             let bspl = h * k1_old[i] - ydiff;
             r1[i] = ydiff;
@@ -369,7 +434,7 @@ impl<P: OdeSystem> Rk45<P> {
             let ks = match s {
                 0 => k1_old,
                 6 => k7,
-                _ => &self.k[s],
+                _ => self.k[s].as_slice(),
             };
             if *dc != 0.0 {
                 let c = h * dc;
@@ -386,7 +451,7 @@ impl<P: OdeSystem> Rk45<P> {
     }
 }
 
-impl<P: OdeSystem> Integrator for Rk45<P> {
+impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
     type Problem = P;
 
     fn name(&self) -> &'static str {
@@ -406,7 +471,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
     }
 
     fn y(&self) -> &[f64] {
-        &self.y
+        self.y.as_slice()
     }
 
     fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
@@ -430,7 +495,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         self.t = t0;
         self.t_old = t0;
         self.h_old = 0.0;
-        self.y.copy_from_slice(y0);
+        self.y.as_mut_slice().copy_from_slice(y0);
         self.h = 0.0;
         self.fac_old = 1e-4;
         self.reject = false;
@@ -535,7 +600,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
                 self.h = h_new;
                 self.stats.last_step = h;
                 self.stats.current_step = h_new;
-                if self.y.iter().any(|v| !v.is_finite()) {
+                if self.y.as_slice().iter().any(|v| !v.is_finite()) {
                     return Err(SolverError::NonFinite { t: self.t });
                 }
                 if last {
@@ -572,7 +637,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
             }
             taken += 1;
             if self.step()? == StepOutcome::StopTime {
-                y_out.copy_from_slice(&self.y);
+                y_out.copy_from_slice(self.y.as_slice());
                 return Ok((self.t, StepOutcome::StopTime));
             }
         }
@@ -585,12 +650,12 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
         if t == self.t && k == 0 {
-            out.copy_from_slice(&self.y);
+            out.copy_from_slice(self.y.as_slice());
             return Ok(());
         }
         if t == self.t && k == 1 && self.k1_fresh {
             // The derivative at the step's end is f(t, y) itself, held for FSAL.
-            out.copy_from_slice(&self.k[0]);
+            out.copy_from_slice(self.k[0].as_slice());
             return Ok(());
         }
         let (lo, hi) = (self.t_old, self.t);
@@ -604,17 +669,17 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         let h = self.h_old;
         let s = (t - self.t_old) / h;
         let s1 = 1.0 - s;
-        let r = &cache.rcont;
+        let r: [&[f64]; 5] = std::array::from_fn(|j| cache.rcont[j].as_slice());
         match k {
             0 => {
-                for i in 0..self.n {
+                for i in 0..self.dim() {
                     out[i] =
                         r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])));
                 }
             }
             1 => {
                 // d/dt of the nested form above, from the inside out.
-                for i in 0..self.n {
+                for i in 0..self.dim() {
                     let a = r[3][i] + s1 * r[4][i];
                     let da = -r[4][i];
                     let b = r[2][i] + s * a;
@@ -641,7 +706,7 @@ impl<P: OdeSystem> Integrator for Rk45<P> {
         if !self.k1_fresh {
             self.start()?;
         }
-        Ok(&self.k[0])
+        Ok(self.k[0].as_slice())
     }
 
     fn last_step_start(&self) -> f64 {

@@ -1,0 +1,229 @@
+//! Rodas5P against RK45 and CVODE on the EV drives and on Van der Pol (ε = 1e-6), one
+//! process, interleaved: each round times every backend once, in rotated order, so a noisy
+//! neighbour slows them all alike. Prints the median time per drive with its range over the
+//! rounds, the steps, and the cost per step; then the same cases through criterion.
+//!
+//! `cargo bench --bench stiff` (EVSIM_BENCH_ROUNDS sets the rounds, 31 by default). The drive
+//! is `tests/support/drive.rs`: segments, stop times, band events and restarts, without
+//! `sim::simulate`'s outputs.
+
+#[path = "../tests/support/drive.rs"]
+mod drive;
+
+use std::hint::black_box;
+use std::time::{Duration, Instant};
+
+use criterion::Criterion;
+use evsim::model::{EvModel, N_STATES, Segment};
+use evsim::ode::{Integrator, StepOutcome, Tolerances};
+use evsim::reference::VanDerPol;
+use evsim::rk45::{Rk45, Rk45Config};
+use evsim::rodas::{Rodas, RodasConfig};
+use evsim::scenario::Scenario;
+
+/// One measured case: runs once, returns (accepted steps, a value of the result).
+struct Case {
+    label: String,
+    run: Box<dyn FnMut() -> (u64, f64)>,
+}
+
+fn rodas_config(rtol: f64) -> RodasConfig {
+    RodasConfig {
+        tolerances: Tolerances::new(rtol, rtol),
+        ..RodasConfig::default()
+    }
+}
+
+fn rk45_config(rtol: f64) -> Rk45Config {
+    Rk45Config {
+        tolerances: Tolerances::new(rtol, rtol),
+        ..Rk45Config::default()
+    }
+}
+
+fn drive_cases(scenario: &Scenario, rtol: f64) -> Vec<Case> {
+    let (model, segments, y0) = drive::setup(scenario);
+    let t0 = segments[0].t0;
+    let name = format!("{} {rtol:e}", scenario.name);
+    fn case<I: Integrator<Problem = EvModel>>(
+        label: String,
+        segments: Vec<Segment>,
+        mut make: impl FnMut() -> I + 'static,
+    ) -> Case {
+        Case {
+            label,
+            run: Box::new(move || {
+                let mut integ = make();
+                let d = drive::drive(&mut integ, &segments).expect("the drive completes");
+                (d.stats.steps, d.y[evsim::model::MOMENTUM] + d.y[0])
+            }),
+        }
+    }
+    let mut cases = Vec::new();
+    {
+        let (m, y) = (model.clone(), y0);
+        cases.push(case(format!("{name} rodas5p fixed"), segments.clone(), move || {
+            Rodas::new_fixed(m.clone(), t0, &y, &rodas_config(rtol)).unwrap()
+        }));
+    }
+    {
+        let (m, y) = (model.clone(), y0);
+        cases.push(case(format!("{name} rodas5p heap"), segments.clone(), move || {
+            Rodas::new(m.clone(), t0, &y, &rodas_config(rtol)).unwrap()
+        }));
+    }
+    {
+        let (m, y) = (model.clone(), y0);
+        cases.push(case(format!("{name} rk45 fixed"), segments.clone(), move || {
+            Rk45::new_fixed(m.clone(), t0, &y, &rk45_config(rtol)).unwrap()
+        }));
+    }
+    {
+        let (m, y) = (model.clone(), y0);
+        cases.push(case(format!("{name} rk45 heap"), segments.clone(), move || {
+            Rk45::new(m.clone(), t0, &y, &rk45_config(rtol)).unwrap()
+        }));
+    }
+    #[cfg(feature = "sundials")]
+    {
+        use evsim::cvode::{Cvode, CvodeConfig};
+        let (m, y): (EvModel, [f64; N_STATES]) = (model.clone(), y0);
+        cases.push(case(format!("{name} cvode"), segments.clone(), move || {
+            let cfg = CvodeConfig {
+                tolerances: Tolerances::new(rtol, rtol),
+                ..CvodeConfig::default()
+            };
+            Cvode::new(m.clone(), t0, &y, &cfg).unwrap()
+        }));
+    }
+    let _ = N_STATES;
+    cases
+}
+
+fn vdp_cases(rtol: f64) -> Vec<Case> {
+    let vdp = VanDerPol { epsilon: 1e-6 };
+    fn to_end<I: Integrator>(mut integ: I) -> (u64, f64) {
+        integ.set_stop_time(VanDerPol::T_END).unwrap();
+        while integ.step().unwrap() != StepOutcome::StopTime {}
+        (integ.stats().steps, integ.y()[0])
+    }
+    let mut cases = vec![
+        Case {
+            label: format!("vdpol {rtol:e} rodas5p fixed"),
+            run: Box::new(move || {
+                to_end(Rodas::new_fixed(vdp, 0.0, &VanDerPol::Y0, &rodas_config(rtol)).unwrap())
+            }),
+        },
+        Case {
+            label: format!("vdpol {rtol:e} rodas5p heap"),
+            run: Box::new(move || {
+                to_end(Rodas::new(vdp, 0.0, &VanDerPol::Y0, &rodas_config(rtol)).unwrap())
+            }),
+        },
+    ];
+    #[cfg(feature = "sundials")]
+    {
+        use evsim::cvode::{Cvode, CvodeConfig};
+        cases.push(Case {
+            label: format!("vdpol {rtol:e} cvode"),
+            run: Box::new(move || {
+                let cfg = CvodeConfig {
+                    tolerances: Tolerances::new(rtol, rtol),
+                    ..CvodeConfig::default()
+                };
+                to_end(Cvode::new(vdp, 0.0, &VanDerPol::Y0, &cfg).unwrap())
+            }),
+        });
+    }
+    cases
+}
+
+fn all_cases() -> Vec<Vec<Case>> {
+    vec![
+        drive_cases(&Scenario::seed(), 1e-6),
+        drive_cases(&Scenario::seed(), 1e-8),
+        drive_cases(&Scenario::full_stop(), 1e-8),
+        vdp_cases(1e-6),
+    ]
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Rounds of every case of a group in rotated order; per case the median, min and max of the
+/// time per run.
+fn interleaved(group: &mut [Case], rounds: usize) {
+    // Repetitions per timing: enough for ~2 ms, from a warm-up run of each case.
+    let reps: Vec<usize> = group
+        .iter_mut()
+        .map(|c| {
+            black_box((c.run)());
+            let start = Instant::now();
+            black_box((c.run)());
+            let once = start.elapsed().as_secs_f64();
+            ((2e-3 / once).ceil() as usize).clamp(1, 10_000)
+        })
+        .collect();
+    let steps: Vec<u64> = group.iter_mut().map(|c| (c.run)().0).collect();
+    let mut times = vec![Vec::with_capacity(rounds); group.len()];
+    for r in 0..rounds {
+        for k in 0..group.len() {
+            let i = (k + r) % group.len();
+            let start = Instant::now();
+            for _ in 0..reps[i] {
+                black_box((group[i].run)());
+            }
+            times[i].push(start.elapsed().as_secs_f64() / reps[i] as f64);
+        }
+    }
+    let medians: Vec<f64> = times.iter_mut().map(|t| median(t)).collect();
+    let fastest = medians.iter().copied().fold(f64::INFINITY, f64::min);
+    for (i, c) in group.iter().enumerate() {
+        let (lo, hi) = (times[i][0], times[i][times[i].len() - 1]);
+        println!(
+            "{:<34} {:>9.1} µs  [{:>8.1} – {:>8.1}]  {:>6} steps  {:>7.1} ns/step  ×{:.2}",
+            c.label,
+            medians[i] * 1e6,
+            lo * 1e6,
+            hi * 1e6,
+            steps[i],
+            medians[i] * 1e9 / steps[i] as f64,
+            medians[i] / fastest
+        );
+    }
+    println!();
+}
+
+fn main() {
+    let rounds = std::env::var("EVSIM_BENCH_ROUNDS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(31);
+    let args: Vec<String> = std::env::args().collect();
+    // `cargo test --benches` runs this once with `--bench` absent: keep that quick.
+    let quick = !args.iter().any(|a| a == "--bench");
+    println!(
+        "interleaved, {} rounds: median per run [min – max], accepted steps, median / steps, \
+         ratio to the group's fastest",
+        if quick { 1 } else { rounds }
+    );
+    for mut group in all_cases() {
+        interleaved(&mut group, if quick { 1 } else { rounds });
+    }
+    if quick {
+        return;
+    }
+    let mut c = Criterion::default()
+        .sample_size(20)
+        .warm_up_time(Duration::from_millis(300))
+        .measurement_time(Duration::from_secs(1))
+        .configure_from_args();
+    for group in all_cases() {
+        for mut case in group {
+            c.bench_function(&case.label.replace(' ', "/"), |b| b.iter(|| (case.run)()));
+        }
+    }
+    c.final_summary();
+}
