@@ -62,27 +62,35 @@ fn drive_cases(scenario: &Scenario, rtol: f64) -> Vec<Case> {
     let mut cases = Vec::new();
     {
         let (m, y) = (model.clone(), y0);
-        cases.push(case(format!("{name} rodas5p fixed"), segments.clone(), move || {
-            Rodas::new_fixed(m.clone(), t0, &y, &rodas_config(rtol)).unwrap()
-        }));
+        cases.push(case(
+            format!("{name} rodas5p fixed"),
+            segments.clone(),
+            move || Rodas::new_fixed(m.clone(), t0, &y, &rodas_config(rtol)).unwrap(),
+        ));
     }
     {
         let (m, y) = (model.clone(), y0);
-        cases.push(case(format!("{name} rodas5p heap"), segments.clone(), move || {
-            Rodas::new(m.clone(), t0, &y, &rodas_config(rtol)).unwrap()
-        }));
+        cases.push(case(
+            format!("{name} rodas5p heap"),
+            segments.clone(),
+            move || Rodas::new(m.clone(), t0, &y, &rodas_config(rtol)).unwrap(),
+        ));
     }
     {
         let (m, y) = (model.clone(), y0);
-        cases.push(case(format!("{name} rk45 fixed"), segments.clone(), move || {
-            Rk45::new_fixed(m.clone(), t0, &y, &rk45_config(rtol)).unwrap()
-        }));
+        cases.push(case(
+            format!("{name} rk45 fixed"),
+            segments.clone(),
+            move || Rk45::new_fixed(m.clone(), t0, &y, &rk45_config(rtol)).unwrap(),
+        ));
     }
     {
         let (m, y) = (model.clone(), y0);
-        cases.push(case(format!("{name} rk45 heap"), segments.clone(), move || {
-            Rk45::new(m.clone(), t0, &y, &rk45_config(rtol)).unwrap()
-        }));
+        cases.push(case(
+            format!("{name} rk45 heap"),
+            segments.clone(),
+            move || Rk45::new(m.clone(), t0, &y, &rk45_config(rtol)).unwrap(),
+        ));
     }
     #[cfg(feature = "sundials")]
     {

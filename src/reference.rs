@@ -387,7 +387,13 @@ impl OdeSystem for ProtheroRobinson {
     fn has_time_derivative(&self) -> bool {
         true
     }
-    fn time_derivative(&mut self, t: f64, _y: &[f64], _fy: &[f64], dfdt: &mut [f64]) -> CallbackResult {
+    fn time_derivative(
+        &mut self,
+        t: f64,
+        _y: &[f64],
+        _fy: &[f64],
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
         dfdt[0] = -self.lambda * t.cos() - t.sin();
         Ok(())
     }

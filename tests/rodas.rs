@@ -13,9 +13,7 @@ use evsim::ode::{
     CallbackResult, Direction, Integrator, OdeSystem, SolverError, StepControl, StepOutcome,
     Tolerances,
 };
-use evsim::reference::{
-    Decay, FallingBall, Oscillator, ProtheroRobinson, Robertson, VanDerPol,
-};
+use evsim::reference::{Decay, FallingBall, Oscillator, ProtheroRobinson, Robertson, VanDerPol};
 use evsim::rk45::{Rk45, Rk45Config};
 use evsim::rodas::{Rodas, RodasConfig};
 use evsim::scenario::Scenario;
@@ -75,19 +73,23 @@ fn stiff_non_autonomous_problem_follows_sin_t() {
     let p = ProtheroRobinson { lambda: -1e6 };
     let mut analytic = Rodas::new(p, 0.0, &[0.0], &config(1e-8, 1e-10)).unwrap();
     let mut quotients = Rodas::new(NoDerivatives(p), 0.0, &[0.0], &config(1e-8, 1e-10)).unwrap();
-    for integ in [
-        &mut analytic as &mut dyn Integrator<Problem = ProtheroRobinson>,
-    ] {
-        run_to(integ, 10.0).unwrap();
-        assert!((integ.y()[0] - 10f64.sin()).abs() < 1e-8, "{}", integ.y()[0]);
-    }
+    run_to(&mut analytic, 10.0).unwrap();
+    assert!(
+        (analytic.y()[0] - 10f64.sin()).abs() < 1e-8,
+        "{}",
+        analytic.y()[0]
+    );
     run_to(&mut quotients, 10.0).unwrap();
     assert!((quotients.y()[0] - 10f64.sin()).abs() < 1e-8);
     let (a, q) = (analytic.stats(), quotients.stats());
     // Stiffness costs a stiff solver nothing: the step follows sin t, not λ.
     assert!(a.steps < 200, "{a}");
     assert_eq!(a.ls_rhs_evals, 0);
-    assert_eq!(q.ls_rhs_evals, 2 * q.jac_evals, "one column and ∂f/∂t per Jacobian");
+    assert_eq!(
+        q.ls_rhs_evals,
+        2 * q.jac_evals,
+        "one column and ∂f/∂t per Jacobian"
+    );
 }
 
 /// One step of size h from the exact solution: the local error of the solution is O(h⁶)
@@ -119,15 +121,19 @@ fn local_errors_show_order_five_and_dense_order_four() {
         integ.dense(tm, 0, &mut y).unwrap();
         mid_err.push((y[0] - tm.sin()).abs());
     }
-    let slopes = |e: &[f64]| -> Vec<f64> {
-        e.windows(2).map(|w| (w[0] / w[1]).log2()).collect()
-    };
+    let slopes = |e: &[f64]| -> Vec<f64> { e.windows(2).map(|w| (w[0] / w[1]).log2()).collect() };
     let (end, mid) = (slopes(&end_err), slopes(&mid_err));
     for s in &end {
-        assert!((5.5..6.6).contains(s), "solution: local error slopes {end:?}, errors {end_err:?}");
+        assert!(
+            (5.5..6.6).contains(s),
+            "solution: local error slopes {end:?}, errors {end_err:?}"
+        );
     }
     for s in &mid {
-        assert!((4.6..5.5).contains(s), "dense: local error slopes {mid:?}, errors {mid_err:?}");
+        assert!(
+            (4.6..5.5).contains(s),
+            "dense: local error slopes {mid:?}, errors {mid_err:?}"
+        );
     }
 }
 
@@ -144,11 +150,18 @@ fn global_error_is_proportional_to_the_tolerance() {
         let mut integ = Rodas::new_fixed(osc, 0.0, &y0, &config(rtol, rtol)).unwrap();
         run_to(&mut integ, 20.0).unwrap();
         let want = osc.exact(y0, 20.0);
-        errors.push((integ.y()[0] - want[0]).abs().max((integ.y()[1] - want[1]).abs()));
+        errors.push(
+            (integ.y()[0] - want[0])
+                .abs()
+                .max((integ.y()[1] - want[1]).abs()),
+        );
     }
     for w in errors.windows(2) {
         let slope = (w[0] / w[1]).log10() / 2.0;
-        assert!((0.7..1.3).contains(&slope), "errors {errors:?} against tolerances {tols:?}");
+        assert!(
+            (0.7..1.3).contains(&slope),
+            "errors {errors:?} against tolerances {tols:?}"
+        );
     }
 }
 
@@ -241,7 +254,11 @@ fn difference_quotient_jacobian_is_as_accurate() {
         assert!(rel < 1e-6, "component {k}: {rel:e}");
     }
     let s = fd.stats();
-    assert_eq!(s.ls_rhs_evals, 3 * s.jac_evals, "two columns and ∂f/∂t per Jacobian");
+    assert_eq!(
+        s.ls_rhs_evals,
+        3 * s.jac_evals,
+        "two columns and ∂f/∂t per Jacobian"
+    );
 }
 
 /// Heap and fixed-size storage do the same arithmetic: bit-identical trajectories.
@@ -338,9 +355,18 @@ fn ev_segment_at_constant_stick_matches_the_matrix_exponential() {
     let y0 = model.initial_state();
     let mut integ = Rodas::new_fixed(model, 0.0, &y0, &config(1e-12, 1e-12)).unwrap();
     run_to(&mut integ, 10.0).unwrap();
-    for (k, name) in [(CHARGE_DRAWN, "q1 - q10"), (MOMENTUM, "p11"), (DISTANCE, "x")] {
+    for (k, name) in [
+        (CHARGE_DRAWN, "q1 - q10"),
+        (MOMENTUM, "p11"),
+        (DISTANCE, "x"),
+    ] {
         let rel = ((integ.y()[k] - exact[k]) / exact[k]).abs();
-        assert!(rel < 1e-9, "{name}: {} vs exact {}, relative {rel:e}", integ.y()[k], exact[k]);
+        assert!(
+            rel < 1e-9,
+            "{name}: {} vs exact {}, relative {rel:e}",
+            integ.y()[k],
+            exact[k]
+        );
     }
 }
 
@@ -385,9 +411,17 @@ fn ev_brake_band_is_integrated_with_few_steps() {
         assert!(rel < 1e-7, "{name}: distance {} vs {distance}", y[DISTANCE]);
     }
     let (rs, ks) = (rodas.stats(), rk.stats());
-    eprintln!("brake band: rodas {} steps, rk45 {} steps", rs.steps, ks.steps);
+    eprintln!(
+        "brake band: rodas {} steps, rk45 {} steps",
+        rs.steps, ks.steps
+    );
     assert!(rs.steps < 200, "{rs}");
-    assert!(ks.steps > 10 * rs.steps, "rk45 {} vs rodas {}", ks.steps, rs.steps);
+    assert!(
+        ks.steps > 10 * rs.steps,
+        "rk45 {} vs rodas {}",
+        ks.steps,
+        rs.steps
+    );
 }
 
 /// The non-autonomous upshift (θ ramping 0 → 45° over 10 s) against RK45 at rtol 1e-12.
@@ -408,8 +442,7 @@ fn ev_ramp_matches_rk45_at_tight_tolerance() {
     run_to(&mut rk, 10.0).unwrap();
     let mut rodas = Rodas::new_fixed(model.clone(), 0.0, &y0, &config(1e-8, 1e-8)).unwrap();
     run_to(&mut rodas, 10.0).unwrap();
-    let mut quotients =
-        Rodas::new(NoDerivatives(model), 0.0, &y0, &config(1e-8, 1e-8)).unwrap();
+    let mut quotients = Rodas::new(NoDerivatives(model), 0.0, &y0, &config(1e-8, 1e-8)).unwrap();
     run_to(&mut quotients, 10.0).unwrap();
     for k in 0..N_STATES {
         let want = rk.y()[k];
@@ -418,7 +451,11 @@ fn ev_ramp_matches_rk45_at_tight_tolerance() {
             assert!(rel < 1e-6, "{name}: y[{k}] = {got} vs {want} ({rel:e})");
         }
     }
-    eprintln!("ramp: rodas {} steps, rk45 {} steps", rodas.stats().steps, rk.stats().steps);
+    eprintln!(
+        "ramp: rodas {} steps, rk45 {} steps",
+        rodas.stats().steps,
+        rk.stats().steps
+    );
 }
 
 /// The default drive, every segment and band event, on Rodas against CVODE (or RK45 without
@@ -455,7 +492,11 @@ fn ev_drive_matches_a_tight_reference() {
                 reference.events
             );
             assert_eq!(got.events, reference.events, "{}", scenario.name);
-            assert!(err < 100.0 * rtol, "{} rtol {rtol:e}: {err:e}", scenario.name);
+            assert!(
+                err < 100.0 * rtol,
+                "{} rtol {rtol:e}: {err:e}",
+                scenario.name
+            );
         }
     }
 }
@@ -470,7 +511,8 @@ fn bad_options_and_dimensions_are_errors() {
         Rodas::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &bad),
         Err(SolverError::InvalidOption { .. })
     ));
-    let mut integ = Rodas::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &RodasConfig::default()).unwrap();
+    let mut integ =
+        Rodas::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &RodasConfig::default()).unwrap();
     assert!(integ.reinit(0.0, &[1.0, 2.0]).is_err());
     assert!(integ.reinit(0.0, &[f64::NAN]).is_err());
     assert!(integ.set_stop_time(-1.0).is_err());

@@ -558,7 +558,13 @@ mod tests {
                 battery_voltage: BatteryVoltage::Seed,
                 cutoff,
             };
-            for angles in [(10.0, 40.0), (45.0, 0.0), (30.0, 30.0), (0.0, 0.0), (-5.0, -45.0)] {
+            for angles in [
+                (10.0, 40.0),
+                (45.0, 0.0),
+                (30.0, 30.0),
+                (0.0, 0.0),
+                (-5.0, -45.0),
+            ] {
                 for p11 in [350.0, -80.0, 0.01] {
                     let mut m = model_on(angles, v);
                     let y = [37.0, p11, 12.0, 40.0, 3.0, 100.0, 10.0, 5.0, 2.0];

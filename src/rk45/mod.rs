@@ -365,7 +365,11 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
         }
         let rtol = self.config.tolerances.rtol;
         let mut err = 0.0;
-        let (y, y_new, atol) = (self.y.as_slice(), self.y_new.as_slice(), self.atol.as_slice());
+        let (y, y_new, atol) = (
+            self.y.as_slice(),
+            self.y_new.as_slice(),
+            self.atol.as_slice(),
+        );
         for (((e, y0), y1), a) in y_err.iter().zip(y).zip(y_new).zip(atol) {
             let sk = a + rtol * y0.abs().max(y1.abs());
             let r = h * e / sk;

@@ -54,8 +54,8 @@ pub fn factor(a: &mut [f64], n: usize, pivots: &mut [usize]) -> Result<(), Singu
 pub fn solve(lu: &[f64], n: usize, pivots: &[usize], b: &mut [f64]) {
     debug_assert_eq!(lu.len(), n * n);
     // The factorisation swapped whole rows (L included), so the permutation goes first.
-    for k in 0..n {
-        b.swap(k, pivots[k]);
+    for (k, &p) in pivots.iter().enumerate().take(n) {
+        b.swap(k, p);
     }
     for k in 0..n {
         let bk = b[k];

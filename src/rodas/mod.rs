@@ -105,9 +105,20 @@ pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
     /// ∂f/∂t and ∂f/∂y at the start of the step being attempted.
     dfdt: S::Vector,
     jac: S::Matrix,
-    /// The factors of W.
+    /// The factors of W's block on the active columns (r × r, leading dimension r).
     lu: S::Matrix,
     pivots: S::Pivots,
+    /// Columns of J that are not identically zero at this step (`active[..n_active]`), and
+    /// the rest (`passive[..n - n_active]`): a state no right-hand side depends on (a
+    /// quadrature) has `W[:, q] = e_q / (hγ)`, so its increment follows from the active ones
+    /// without entering the factorisation.
+    active: S::Pivots,
+    passive: S::Pivots,
+    n_active: usize,
+    /// hγ of the factored W.
+    h_gamma: f64,
+    /// The active part of a right-hand side, solved in place.
+    reduced: S::Vector,
     /// Stage increments u_i; those of the last accepted step stay for the dense output
     /// until the next attempt.
     u: [S::Vector; STAGES],
@@ -133,12 +144,7 @@ pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
 
 impl<P: OdeSystem> Rodas<P, Heap> {
     /// Create an integrator for `problem` from `(t0, y0)`, any dimension, on the heap.
-    pub fn new(
-        problem: P,
-        t0: f64,
-        y0: &[f64],
-        config: &RodasConfig,
-    ) -> Result<Self, SolverError> {
+    pub fn new(problem: P, t0: f64, y0: &[f64], config: &RodasConfig) -> Result<Self, SolverError> {
         Self::build(problem, t0, y0, config)
     }
 }
@@ -201,6 +207,11 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             jac: S::Matrix::zeroed(n * n),
             lu: S::Matrix::zeroed(n * n),
             pivots: S::Pivots::zeroed(n),
+            active: S::Pivots::zeroed(n),
+            passive: S::Pivots::zeroed(n),
+            n_active: 0,
+            h_gamma: 0.0,
+            reduced: v(),
             u: std::array::from_fn(|_| v()),
             stage_y: v(),
             stage_f: v(),
@@ -276,7 +287,11 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         };
         h = h.min(h_max);
         {
-            let (y, f, ys) = (self.y.as_slice(), self.f.as_slice(), self.stage_y.as_mut_slice());
+            let (y, f, ys) = (
+                self.y.as_slice(),
+                self.f.as_slice(),
+                self.stage_y.as_mut_slice(),
+            );
             for i in 0..n {
                 ys[i] = y[i] + h * f[i];
             }
@@ -383,22 +398,74 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         if bad(self.jac.as_slice()) || bad(self.dfdt.as_slice()) {
             return Err(SolverError::NonFinite { t });
         }
+        let (jac, active, passive) = (
+            self.jac.as_slice(),
+            self.active.as_mut_slice(),
+            self.passive.as_mut_slice(),
+        );
+        let (mut r, mut q) = (0, 0);
+        for col in 0..n {
+            if jac[col * n..(col + 1) * n].iter().any(|v| *v != 0.0) {
+                active[r] = col;
+                r += 1;
+            } else {
+                passive[q] = col;
+                q += 1;
+            }
+        }
+        self.n_active = r;
         Ok(())
     }
 
-    /// W = I/(hγ) − J, factored into `lu`.
+    /// W = I/(hγ) − J restricted to the active columns (and rows), factored into `lu`.
     fn factor_w(&mut self, h: f64) -> Result<(), lu::Singular> {
         let n = self.dim();
-        let diag = 1.0 / (h * GAMMA);
-        let (jac, w) = (self.jac.as_slice(), self.lu.as_mut_slice());
-        for (wij, jij) in w.iter_mut().zip(jac) {
-            *wij = -jij;
-        }
-        for i in 0..n {
-            w[i * n + i] += diag;
+        let r = self.n_active;
+        self.h_gamma = h * GAMMA;
+        let diag = 1.0 / self.h_gamma;
+        let (jac, w, active) = (
+            self.jac.as_slice(),
+            self.lu.as_mut_slice(),
+            &self.active.as_slice()[..r],
+        );
+        for (b, &col) in active.iter().enumerate() {
+            for (a, &row) in active.iter().enumerate() {
+                w[b * r + a] = -jac[col * n + row];
+            }
+            w[b * r + b] += diag;
         }
         self.stats.ls_setups += 1;
-        lu::factor(w, n, self.pivots.as_mut_slice())
+        lu::factor(&mut w[..r * r], r, &mut self.pivots.as_mut_slice()[..r])
+    }
+
+    /// Solve W x = b in place: the active block through its LU factors, then each passive
+    /// component from `(1/(hγ)) x_q − Σ_active J_qj x_j = b_q`.
+    #[inline(always)]
+    fn solve_w(
+        n: usize,
+        r: usize,
+        h_gamma: f64,
+        (lu_, pivots, active, passive): (&[f64], &[usize], &[usize], &[usize]),
+        jac: &[f64],
+        reduced: &mut [f64],
+        b: &mut [f64],
+    ) {
+        let (active, passive) = (&active[..r], &passive[..n - r]);
+        let x = &mut reduced[..r];
+        for (xa, &col) in x.iter_mut().zip(active) {
+            *xa = b[col];
+        }
+        lu::solve(&lu_[..r * r], r, &pivots[..r], x);
+        for &q in passive {
+            let mut acc = b[q];
+            for (xa, &col) in x.iter().zip(active) {
+                acc += jac[col * n + q] * xa;
+            }
+            b[q] = h_gamma * acc;
+        }
+        for (xa, &col) in x.iter().zip(active) {
+            b[col] = *xa;
+        }
     }
 
     /// The eight stages of a step of size `h` into `u`, and the new solution into `y_new`.
@@ -411,9 +478,8 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             if s > 0 {
                 let ys = self.stage_y.as_mut_slice();
                 ys.copy_from_slice(self.y.as_slice());
-                for j in 0..s {
-                    let a = A[s][j];
-                    let uj = self.u[j].as_slice();
+                for (a, uj) in A[s].iter().zip(&self.u).take(s) {
+                    let (a, uj) = (*a, uj.as_slice());
                     for i in 0..n {
                         ys[i] += a * uj[i];
                     }
@@ -440,7 +506,9 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
                     let v = self.stage_f.as_slice()[i];
                     return Err(StageFailure::Recoverable(
                         ts,
-                        CallbackError::Recoverable(format!("non-finite derivative dy[{i}]/dt = {v}")),
+                        CallbackError::Recoverable(format!(
+                            "non-finite derivative dy[{i}]/dt = {v}"
+                        )),
                     ));
                 }
             } else {
@@ -463,7 +531,20 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
                     us[i] += c * uj[i];
                 }
             }
-            lu::solve(self.lu.as_slice(), n, self.pivots.as_slice(), us);
+            Self::solve_w(
+                n,
+                self.n_active,
+                self.h_gamma,
+                (
+                    self.lu.as_slice(),
+                    self.pivots.as_slice(),
+                    self.active.as_slice(),
+                    self.passive.as_slice(),
+                ),
+                self.jac.as_slice(),
+                self.reduced.as_mut_slice(),
+                us,
+            );
         }
         // Stiffly accurate: the last stage point plus the last increment.
         let (ys, yn, last) = (
@@ -632,7 +713,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
             if let Err(lu::Singular(column)) = self.factor_w(h) {
                 singular_in_a_row += 1;
                 if singular_in_a_row >= 5 {
-                    return Err(self.singular_failure(column));
+                    return Err(self.singular_failure(self.active.as_slice()[column]));
                 }
                 self.h = 0.5 * h;
                 self.reject = true;

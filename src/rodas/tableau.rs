@@ -191,7 +191,8 @@ mod tests {
             for i in 0..S {
                 let rhs = if i == col { 1.0 } else { 0.0 };
                 let s: f64 = (0..i).map(|k| inv[i][k] * g[k][col]).sum();
-                g[i][col] = (rhs - s) / inv[i][i];
+                let row = &mut g[i];
+                row[col] = (rhs - s) / inv[i][i];
             }
         }
         g
@@ -252,8 +253,16 @@ mod tests {
         for i in 0..S {
             let c: f64 = alpha[i].iter().sum();
             let d: f64 = gamma[i].iter().sum();
-            assert!((c - NODES[i]).abs() < 1e-13, "c[{i}] = {} vs α row sum {c}", NODES[i]);
-            assert!((d - D[i]).abs() < 1e-13, "d[{i}] = {} vs Γ row sum {d}", D[i]);
+            assert!(
+                (c - NODES[i]).abs() < 1e-13,
+                "c[{i}] = {} vs α row sum {c}",
+                NODES[i]
+            );
+            assert!(
+                (d - D[i]).abs() < 1e-13,
+                "d[{i}] = {} vs Γ row sum {d}",
+                D[i]
+            );
             assert!((gamma[i][i] - GAMMA).abs() < 1e-15);
         }
     }
@@ -301,7 +310,10 @@ mod tests {
                 assert!(d[4] < 1e-12, "at θ = 1 the dense output is the solution");
             }
         }
-        assert!(worst_order5 > 1e-5, "order 5 inside the step? {worst_order5:e}");
+        assert!(
+            worst_order5 > 1e-5,
+            "order 5 inside the step? {worst_order5:e}"
+        );
     }
 
     /// Stability function R(z) = 1 + z bᵀ (I − zβ)⁻¹ 1 (complex z as (re, im)).
@@ -323,7 +335,10 @@ mod tests {
             let diag = (1.0 - z.0 * beta[i][i], -z.1 * beta[i][i]);
             v[i] = div(rhs, diag);
         }
-        let btv = v.iter().zip(b).fold((0.0, 0.0), |s, (vi, bi)| (s.0 + bi * vi.0, s.1 + bi * vi.1));
+        let btv = v
+            .iter()
+            .zip(b)
+            .fold((0.0, 0.0), |s, (vi, bi)| (s.0 + bi * vi.0, s.1 + bi * vi.1));
         let zbtv = mul(z, btv);
         (1.0 + zbtv.0, zbtv.1)
     }
