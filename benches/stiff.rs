@@ -14,7 +14,7 @@ use std::hint::black_box;
 use std::time::{Duration, Instant};
 
 use criterion::Criterion;
-use evsim::model::{EvModel, N_STATES, Segment};
+use evsim::model::{EvModel, Segment};
 use evsim::ode::{Integrator, StepOutcome, Tolerances};
 use evsim::reference::VanDerPol;
 use evsim::rk45::{Rk45, Rk45Config};
@@ -95,7 +95,7 @@ fn drive_cases(scenario: &Scenario, rtol: f64) -> Vec<Case> {
     #[cfg(feature = "sundials")]
     {
         use evsim::cvode::{Cvode, CvodeConfig};
-        let (m, y): (EvModel, [f64; N_STATES]) = (model.clone(), y0);
+        let (m, y) = (model.clone(), y0);
         cases.push(case(format!("{name} cvode"), segments.clone(), move || {
             let cfg = CvodeConfig {
                 tolerances: Tolerances::new(rtol, rtol),
@@ -104,7 +104,6 @@ fn drive_cases(scenario: &Scenario, rtol: f64) -> Vec<Case> {
             Cvode::new(m.clone(), t0, &y, &cfg).unwrap()
         }));
     }
-    let _ = N_STATES;
     cases
 }
 
@@ -115,6 +114,7 @@ fn vdp_cases(rtol: f64) -> Vec<Case> {
         while integ.step().unwrap() != StepOutcome::StopTime {}
         (integ.stats().steps, integ.y()[0])
     }
+    #[cfg_attr(not(feature = "sundials"), allow(unused_mut))]
     let mut cases = vec![
         Case {
             label: format!("vdpol {rtol:e} rodas5p fixed"),
