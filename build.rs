@@ -19,6 +19,7 @@ fn main() {
     println!("cargo::rerun-if-env-changed=SUNDIALS_INCLUDE_DIR");
     println!("cargo::rustc-check-cfg=cfg(sundials_major, values(\"6\", \"7\"))");
     if env::var_os("CARGO_FEATURE_SUNDIALS").is_none() {
+        #[allow(clippy::needless_return)]
         return;
     }
     #[cfg(feature = "sundials")]

@@ -14,7 +14,9 @@
 //!   [`ode::Counted`]); [`ode::events`] locates root crossings on any backend's dense output;
 //!   [`ode::Observer`]s watch the steps, events and restarts and produce every output.
 //! - Backends: [`cvode`] (feature `sundials`, on by default), a safe wrapper around CVODE —
-//!   the only module with `unsafe` code; [`rk45`], Hairer's DOPRI5, natively.
+//!   the only module with `unsafe` code; [`rk45`], Hairer's DOPRI5, natively; [`rodas`],
+//!   Rodas5P, a native L-stable Rosenbrock method of order 5 for stiff problems. The native
+//!   ones keep vectors and LU on fixed-size arrays for small systems ([`storage`]).
 //! - [`model`]: the EV's equations, parameters, stick profile and outputs, and its modes
 //!   (`model/hybrid.rs`) — a hybrid system that knows nothing about backends.
 //! - [`sim`]: a scenario run end to end — the backend chosen and configured
@@ -62,8 +64,10 @@ pub mod plot;
 pub mod reference;
 pub mod report;
 pub mod rk45;
+pub mod rodas;
 pub mod scenario;
 pub mod sim;
+pub mod storage;
 pub mod study;
 
 pub use error::{Error, Result};

@@ -52,6 +52,18 @@ impl OdeSystem for Counting {
         self.roots.set(self.roots.get() + 1);
         self.model.roots(t, y, g)
     }
+    fn has_time_derivative(&self) -> bool {
+        self.model.has_time_derivative()
+    }
+    fn time_derivative(&mut self, t: f64, y: &[f64], fy: &[f64], d: &mut [f64]) -> CallbackResult {
+        self.model.time_derivative(t, y, fy, d)
+    }
+    fn has_quadrature_time_derivative(&self) -> bool {
+        self.model.has_quadrature_time_derivative()
+    }
+    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], d: &mut [f64]) -> CallbackResult {
+        self.model.quadrature_time_derivative(t, y, d)
+    }
     fn num_quadratures(&self) -> usize {
         self.model.num_quadratures()
     }

@@ -15,6 +15,8 @@ pub enum Solver {
     Cvode,
     /// Native Dormand–Prince 5(4).
     Rk45,
+    /// Native Rodas5P (Rosenbrock, L-stable, order 5).
+    Rodas,
 }
 
 impl From<Solver> for SolverKind {
@@ -22,6 +24,7 @@ impl From<Solver> for SolverKind {
         match s {
             Solver::Cvode => SolverKind::Cvode,
             Solver::Rk45 => SolverKind::Rk45,
+            Solver::Rodas => SolverKind::Rodas,
         }
     }
 }

@@ -510,6 +510,45 @@ impl OdeSystem for EvModel {
         Ok(())
     }
 
+    fn has_time_derivative(&self) -> bool {
+        true
+    }
+
+    /// θ ramps at θ̇ on the segment, so ∂f/∂t = ∂f/∂m · dm/dθ · θ̇: non-zero only where the
+    /// ratio follows θ (θ > 0) and θ is not clamped at the segment's ends.
+    fn time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        _fy: &[f64],
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
+        if let Some(r) = self.ratio_rate(t, y) {
+            dfdt[NET_CHARGE] = r.di;
+            dfdt[MOMENTUM] = r.dp;
+        }
+        Ok(())
+    }
+
+    fn has_quadrature_time_derivative(&self) -> bool {
+        true
+    }
+
+    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+        if let Some(r) = self.ratio_rate(t, y) {
+            let (i, b) = (r.i, self.params.viscous_friction);
+            let (pos, neg) = (
+                if i > 0.0 { 1.0 } else { 0.0 },
+                if i < 0.0 { 1.0 } else { 0.0 },
+            );
+            dgdt[DRAWN - Q0] = pos * r.di;
+            dgdt[REGENERATED - Q0] = -neg * r.di;
+            dgdt[E_RESISTANCE - Q0] = 2.0 * i * self.r * r.di;
+            dgdt[E_MOTOR_FRICTION - Q0] = 2.0 * b * r.omega_m * r.dwm;
+        }
+        Ok(())
+    }
+
     fn has_quadrature_jacobian(&self) -> bool {
         true
     }
@@ -542,7 +581,47 @@ impl OdeSystem for EvModel {
     }
 }
 
+/// Rates of change caused by the ratio's ramp (the model's only explicit time dependence).
+struct RatioRate {
+    /// The current and ω_m at the point.
+    i: f64,
+    omega_m: f64,
+    /// di/dt, dp11/dt's explicit part, dω_m/dt.
+    di: f64,
+    dp: f64,
+    dwm: f64,
+}
+
 impl EvModel {
+    /// ∂/∂t of the current, of ṗ11 and of ω_m through m(θ(t)); `None` where the ratio does not
+    /// move (θ ≤ 0, a constant stick, or θ clamped at the segment's end).
+    fn ratio_rate(&self, t: f64, y: &[f64]) -> Option<RatioRate> {
+        let unclamped = self.segment.theta0 + (t - self.segment.t0) * self.theta_rate;
+        let ramping = unclamped >= self.theta_range.0 && unclamped <= self.theta_range.1;
+        if self.mode.sign != StickSign::Positive || !ramping || self.theta_rate == 0.0 {
+            return None;
+        }
+        let p = &self.params;
+        let pt = self.point(t, y);
+        let (alpha, b, m) = (p.torque_constant, p.viscous_friction, pt.ratio);
+        let dm_dt = self.inv.ratio_per_degree * self.theta_rate;
+        // ∂/∂m of ω_m = ω_w/m and of i = (e1 − α ω_m)/R.
+        let dwm = -pt.omega_m * pt.inv_ratio;
+        let di = if self.mode.battery_connected {
+            -alpha * dwm * self.inv.r
+        } else {
+            0.0
+        };
+        let torque = alpha * pt.current - b * pt.omega_m;
+        Some(RatioRate {
+            i: pt.current,
+            omega_m: pt.omega_m,
+            di: di * dm_dt,
+            dp: ((alpha * di - b * dwm) / m - torque / (m * m)) * self.inv.tire_radius * dm_dt,
+            dwm: dwm * dm_dt,
+        })
+    }
+
     fn fill_states(&self, pt: &Point, dy: &mut [f64]) {
         let p = &self.params;
         let (alpha, b, inv_rt) = (p.torque_constant, p.viscous_friction, self.inv.tire_radius);
@@ -620,6 +699,56 @@ mod tests {
                             assert!(
                                 (fd - an).abs() <= 1e-5 * scale,
                                 "{v:?} θ {angles:?} p {p11}: J[{row},{col}] analytic {an} vs fd {fd}"
+                            );
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// ∂f/∂t against central differences in t, on ramps up and down, a constant stick,
+    /// coasting and braking.
+    #[test]
+    fn time_derivative_matches_finite_differences() {
+        for cutoff in [Cutoff::Zero, Cutoff::NonPositive] {
+            let v = Variants {
+                battery_voltage: BatteryVoltage::Seed,
+                cutoff,
+            };
+            for angles in [
+                (10.0, 40.0),
+                (45.0, 0.0),
+                (30.0, 30.0),
+                (0.0, 0.0),
+                (-5.0, -45.0),
+            ] {
+                for p11 in [350.0, -80.0, 0.01] {
+                    let mut m = model_on(angles, v);
+                    let y = [37.0, p11, 12.0, 40.0, 3.0, 100.0, 10.0, 5.0, 2.0];
+                    let mut f0 = [0.0; N_STATES];
+                    for t in [0.1, 0.5, 0.9] {
+                        m.rhs(t, &y, &mut f0).unwrap();
+                        let mut an = [0.0; N_STATES];
+                        m.time_derivative(t, &y, &f0, &mut an).unwrap();
+                        // Central differences at h and h/2, Richardson-extrapolated: O(h⁴).
+                        let h = 1e-3;
+                        let central = |m: &mut EvModel, h: f64| {
+                            let (mut fp, mut fm) = ([0.0; N_STATES], [0.0; N_STATES]);
+                            m.rhs(t + h, &y, &mut fp).unwrap();
+                            m.rhs(t - h, &y, &mut fm).unwrap();
+                            std::array::from_fn::<f64, N_STATES, _>(|k| (fp[k] - fm[k]) / (2.0 * h))
+                        };
+                        let (d1, d2) = (central(&mut m, h), central(&mut m, h / 2.0));
+                        for k in 0..N_STATES {
+                            let fd = (4.0 * d2[k] - d1[k]) / 3.0;
+                            // The rounding of f itself over the differences.
+                            let rounding = 8.0 * f64::EPSILON * f0[k].abs() / h;
+                            let scale = an[k].abs().max(fd.abs());
+                            assert!(
+                                (fd - an[k]).abs() <= 1e-7 * scale + rounding + 1e-12,
+                                "{v:?} θ {angles:?} p {p11} t {t}: df[{k}]/dt analytic {} vs fd {fd}",
+                                an[k]
                             );
                         }
                     }

@@ -129,9 +129,8 @@ impl<S: OdeSystem> OdeSystem for Counted<S> {
         }
     }
     fn has_time_derivative(&self) -> bool {
-        // ∂g/∂t is not part of the interface: with quadratures as states, a backend that
-        // needs ∂f/∂t takes difference quotients.
-        self.inner.has_time_derivative() && self.split().is_none()
+        self.inner.has_time_derivative()
+            && (self.split().is_none() || self.inner.has_quadrature_time_derivative())
     }
     fn time_derivative(
         &mut self,
@@ -141,7 +140,14 @@ impl<S: OdeSystem> OdeSystem for Counted<S> {
         dfdt: &mut [f64],
     ) -> CallbackResult {
         self.counts.time_derivative += 1;
-        self.inner.time_derivative(t, y, fy, dfdt)
+        match self.split() {
+            Some(n) => {
+                let (df, dg) = dfdt.split_at_mut(n);
+                self.inner.time_derivative(t, &y[..n], &fy[..n], df)?;
+                self.inner.quadrature_time_derivative(t, &y[..n], dg)
+            }
+            None => self.inner.time_derivative(t, y, fy, dfdt),
+        }
     }
     fn num_roots(&self) -> usize {
         self.inner.num_roots()
@@ -173,6 +179,13 @@ impl<S: OdeSystem> OdeSystem for Counted<S> {
     }
     fn has_quadrature_jacobian(&self) -> bool {
         self.inner.has_quadrature_jacobian()
+    }
+    fn has_quadrature_time_derivative(&self) -> bool {
+        self.inner.has_quadrature_time_derivative()
+    }
+    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+        self.counts.time_derivative += 1;
+        self.inner.quadrature_time_derivative(t, y, dgdt)
     }
     fn quadrature_jacobian(
         &mut self,

@@ -18,7 +18,7 @@ impl QuadratureControl {
     pub fn validate(&self, nq: usize) -> Result<(), SolverError> {
         match self {
             QuadratureControl::Off => Ok(()),
-            QuadratureControl::On(AbsTol::Scalar(a)) if !(*a >= 0.0 && !a.is_nan()) => Err(
+            QuadratureControl::On(AbsTol::Scalar(a)) if (*a < 0.0 || a.is_nan()) => Err(
                 SolverError::invalid("quadrature atol", a, "must be >= 0 (infinity: uncontrolled)"),
             ),
             QuadratureControl::On(AbsTol::Scalar(_)) => Ok(()),
@@ -28,7 +28,7 @@ impl QuadratureControl {
                 format!("needs one per quadrature ({nq})"),
             )),
             QuadratureControl::On(AbsTol::Vector(v)) => {
-                match v.iter().position(|a| !(*a >= 0.0 && !a.is_nan())) {
+                match v.iter().position(|a| *a < 0.0 || a.is_nan()) {
                     Some(i) => Err(SolverError::invalid(
                         format!("quadrature atol[{i}]"),
                         v[i],

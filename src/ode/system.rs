@@ -133,6 +133,20 @@ pub trait OdeSystem {
         ))
     }
 
+    /// Whether [`OdeSystem::quadrature_time_derivative`] is implemented.
+    fn has_quadrature_time_derivative(&self) -> bool {
+        false
+    }
+
+    /// ∂g/∂t into `dgdt` (zeroed before the call), the quadratures' counterpart of
+    /// [`OdeSystem::time_derivative`].
+    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+        let _ = (t, y, dgdt);
+        Err(CallbackError::Fatal(
+            "this problem has no analytic quadrature time derivative".into(),
+        ))
+    }
+
     /// States and quadratures: the length of [`super::Integrator::y`].
     fn total_dim(&self) -> usize {
         self.dim() + self.num_quadratures()
@@ -193,6 +207,12 @@ impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
     }
     fn has_quadrature_jacobian(&self) -> bool {
         (**self).has_quadrature_jacobian()
+    }
+    fn has_quadrature_time_derivative(&self) -> bool {
+        (**self).has_quadrature_time_derivative()
+    }
+    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+        (**self).quadrature_time_derivative(t, y, dgdt)
     }
     fn quadrature_jacobian(
         &mut self,

@@ -9,10 +9,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::ode::{
-    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, SolverError, Stats,
-    StepControl, Tolerances, driver,
+    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, OdeSystem, SolverError,
+    Stats, StepControl, Tolerances, driver,
 };
 use crate::rk45::{Rk45, Rk45Config};
+use crate::rodas::{Rodas, RodasConfig};
 
 /// A backend.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -23,17 +24,19 @@ pub enum SolverKind {
     Cvode,
     /// Native Dormand–Prince 5(4), explicit.
     Rk45,
+    /// Native Rodas5P, a linearly implicit (Rosenbrock) method of order 5, L-stable.
+    Rodas,
 }
 
 impl SolverKind {
     /// Every backend, available in this build or not.
-    pub const ALL: [SolverKind; 2] = [SolverKind::Cvode, SolverKind::Rk45];
+    pub const ALL: [SolverKind; 3] = [SolverKind::Cvode, SolverKind::Rk45, SolverKind::Rodas];
 
     /// Whether this build has the backend.
     pub fn available(self) -> bool {
         match self {
             SolverKind::Cvode => cfg!(feature = "sundials"),
-            SolverKind::Rk45 => true,
+            SolverKind::Rk45 | SolverKind::Rodas => true,
         }
     }
 
@@ -67,6 +70,7 @@ impl SolverKind {
         match self {
             SolverKind::Cvode => "cvode",
             SolverKind::Rk45 => "rk45",
+            SolverKind::Rodas => "rodas",
         }
     }
 }
@@ -83,7 +87,7 @@ impl std::str::FromStr for SolverKind {
         SolverKind::ALL
             .into_iter()
             .find(|k| k.name() == s)
-            .ok_or_else(|| Error::invalid("solver", s, "must be one of cvode, rk45"))
+            .ok_or_else(|| Error::invalid("solver", s, "must be one of cvode, rk45, rodas"))
     }
 }
 
@@ -137,6 +141,31 @@ impl Default for Rk45Settings {
     }
 }
 
+/// What only the Rodas backend understands: its step-size controller (`rodas.f`'s defaults).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RodasSettings {
+    /// Safety factor of the step-size prediction.
+    pub safety: f64,
+    /// Lower bound of `h_new / h`.
+    pub fac_min: f64,
+    /// Upper bound of `h_new / h`.
+    pub fac_max: f64,
+    /// Gustafsson's predictive controller on accepted steps.
+    pub predictive: bool,
+}
+
+impl Default for RodasSettings {
+    fn default() -> Self {
+        let c = RodasConfig::default();
+        RodasSettings {
+            safety: c.safety,
+            fac_min: c.fac_min,
+            fac_max: c.fac_max,
+            predictive: c.predictive,
+        }
+    }
+}
+
 /// Step-size limits every backend honours. `None`: the backend's default.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct StepLimits {
@@ -157,6 +186,19 @@ pub enum BackendConfig {
     Cvode(crate::cvode::CvodeConfig),
     /// RK45.
     Rk45(Rk45Config),
+    /// Rodas5P.
+    Rodas(RodasConfig),
+}
+
+/// The settings of every backend, of which a run uses its own.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BackendSettings<'a> {
+    /// CVODE's.
+    pub cvode: &'a CvodeSettings,
+    /// RK45's.
+    pub rk45: &'a Rk45Settings,
+    /// Rodas's.
+    pub rodas: &'a RodasSettings,
 }
 
 impl BackendConfig {
@@ -165,10 +207,10 @@ impl BackendConfig {
         kind: SolverKind,
         tolerances: Tolerances,
         limits: StepLimits,
-        cvode: &CvodeSettings,
-        rk45: &Rk45Settings,
+        settings: BackendSettings<'_>,
         dim: usize,
     ) -> Result<Self> {
+        let BackendSettings { cvode, rk45, rodas } = settings;
         tolerances.validate(dim)?;
         let step = StepControl {
             max_steps: None,
@@ -178,8 +220,15 @@ impl BackendConfig {
         };
         step.validate()?;
         match kind {
+            SolverKind::Rodas => Ok(BackendConfig::Rodas(RodasConfig {
+                tolerances,
+                step,
+                safety: rodas.safety,
+                fac_min: rodas.fac_min,
+                fac_max: rodas.fac_max,
+                predictive: rodas.predictive,
+            })),
             SolverKind::Rk45 => {
-                let _ = cvode;
                 let config = Rk45Config {
                     tolerances,
                     step,
@@ -208,10 +257,12 @@ impl BackendConfig {
                 Ok(BackendConfig::Cvode(config))
             }
             #[cfg(not(feature = "sundials"))]
-            SolverKind::Cvode => Err(Error::Unsupported(
+            SolverKind::Cvode => Err({
+                let _ = cvode;
+                Error::Unsupported(
                 "solver 'cvode' is not in this build (built without the `sundials` feature); use --solver rk45"
                     .into(),
-            )),
+            )}),
         }
     }
 
@@ -221,6 +272,7 @@ impl BackendConfig {
             #[cfg(feature = "sundials")]
             BackendConfig::Cvode(_) => SolverKind::Cvode,
             BackendConfig::Rk45(_) => SolverKind::Rk45,
+            BackendConfig::Rodas(_) => SolverKind::Rodas,
         }
     }
 }
@@ -252,12 +304,21 @@ pub fn integrate<S: HybridSystem>(
         SolverError::invalid("schedule", "(empty)", "needs a start and an end")
     })?;
     // Neither backend has native quadratures yet: they integrate them as states.
+    // No backend has native quadratures yet: they integrate them as states.
     let system = Counted::with_quadratures_as_states(system);
+    let n = system.dim();
+    if y0.len() != n {
+        return Err(SolverError::invalid(
+            "y0",
+            format!("{} values", y0.len()),
+            format!("needs {n}"),
+        ));
+    }
     match config {
-        BackendConfig::Rk45(c) => {
-            let integ = Rk45::new(system, t0, y0, c)?;
-            Ok(run_on(integ, options, observers))
-        }
+        BackendConfig::Rk45(c) => with_fixed_size!(n, y0, |y| Rk45::new_fixed(system, t0, y, c),
+            Rk45::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers))),
+        BackendConfig::Rodas(c) => with_fixed_size!(n, y0, |y| Rodas::new_fixed(system, t0, y, c),
+            Rodas::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers))),
         #[cfg(feature = "sundials")]
         BackendConfig::Cvode(c) => {
             let integ = crate::cvode::Cvode::new(system, t0, y0, c)?;
@@ -265,6 +326,31 @@ pub fn integrate<S: HybridSystem>(
         }
     }
 }
+
+/// Build a native integrator on fixed-size storage when the system is small (its arrays'
+/// length a constant the compiler unrolls for), on the heap otherwise, and run `$body` with
+/// it bound to `$integ`.
+macro_rules! with_fixed_size {
+    ($n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr) => {
+        with_fixed_size!(@sizes $n, $y0, |$y| $fixed, $heap, $integ => $body;
+            1 2 3 4 5 6 7 8 9 10 11 12)
+    };
+    (@sizes $n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr;
+        $($size:literal)*) => {
+        match $n {
+            $($size => {
+                let $y: &[f64; $size] = $y0.try_into().expect("length checked above");
+                let $integ = $fixed?;
+                $body
+            })*
+            _ => {
+                let $integ = $heap?;
+                $body
+            }
+        }
+    };
+}
+use with_fixed_size;
 
 fn run_on<I, S>(
     mut integ: I,

@@ -13,8 +13,8 @@ pub mod observers;
 use serde::Serialize;
 
 pub use backend::{
-    BackendConfig, CvodeSettings, Integration, MultistepMethod, Rk45Settings, SolverKind,
-    StepLimits, integrate,
+    BackendConfig, BackendSettings, CvodeSettings, Integration, MultistepMethod, RodasSettings,
+    Rk45Settings, SolverKind, StepLimits, integrate,
 };
 pub use crate::model::{BandEdge, EventKind};
 pub use crate::ode::JacobianSource;
@@ -49,6 +49,8 @@ pub struct SimOptions {
     pub cvode: CvodeSettings,
     /// What only RK45 understands (used when `solver` is RK45).
     pub rk45: Rk45Settings,
+    /// What only Rodas understands (used when `solver` is Rodas).
+    pub rodas: RodasSettings,
     /// Spacing of the output grid, s.
     pub output_step: f64,
     /// Most internal steps over the whole run. The default, [`DEFAULT_MAX_STEPS`], stops a
@@ -70,6 +72,7 @@ impl Default for SimOptions {
             step_limits: StepLimits::default(),
             cvode: CvodeSettings::default(),
             rk45: Rk45Settings::default(),
+            rodas: RodasSettings::default(),
             output_step: 0.1,
             max_steps: Some(DEFAULT_MAX_STEPS),
             max_restarts: Some(DEFAULT_MAX_RESTARTS),
@@ -133,8 +136,11 @@ impl SimOptions {
             self.solver,
             self.tolerances(),
             self.step_limits,
-            &self.cvode,
-            &self.rk45,
+            BackendSettings {
+                cvode: &self.cvode,
+                rk45: &self.rk45,
+                rodas: &self.rodas,
+            },
             N_STATES,
         )
     }
