@@ -4,6 +4,8 @@
 use std::path::PathBuf;
 
 use crate::ode::SolverError;
+use crate::report::Short;
+use crate::sim::BudgetExceeded;
 
 /// What went wrong in a simulation, a study or while reading its input.
 #[derive(Debug, thiserror::Error)]
@@ -44,9 +46,26 @@ pub enum Error {
     /// This build does not have what was asked for (the CVODE backend without `sundials`).
     #[error("{0}")]
     Unsupported(String),
+    /// The run would store more trajectory rows than allowed (checked before any work).
+    #[error(
+        "the run would store about {} rows ({detail}), more than the limit of {limit} (--max-rows); raise --output-step or --max-rows",
+        Short(*rows)
+    )]
+    TooManyRows {
+        /// The estimate.
+        rows: f64,
+        /// The limit.
+        limit: u64,
+        /// Where the estimate comes from.
+        detail: String,
+    },
     /// The integration failed.
     #[error("solver failed: {0}")]
     Solver(#[from] SolverError),
+    /// The run hit one of the limits that end every run (steps aside: those are
+    /// [`SolverError::TooManySteps`]).
+    #[error("solver failed: {0}")]
+    Budget(#[from] BudgetExceeded),
 }
 
 impl Error {
@@ -67,7 +86,11 @@ impl Error {
     pub fn is_input_error(&self) -> bool {
         // Everything but a failed integration is about what the user gave (files, values,
         // options); a solver that rejects an option is that too.
-        !matches!(self, Error::Solver(e) if !matches!(e, SolverError::InvalidOption { .. }))
+        match self {
+            Error::Solver(e) => matches!(e, SolverError::InvalidOption { .. }),
+            Error::Budget(_) => false,
+            _ => true,
+        }
     }
 }
 

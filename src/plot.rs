@@ -45,11 +45,13 @@ fn plot_error<E: std::error::Error + Send + Sync>(
     }
 }
 
-/// Range with a margin, never empty.
+/// Range with a margin, never empty, never infinite.
 fn padded(lo: f64, hi: f64) -> (f64, f64) {
     if !(lo.is_finite() && hi.is_finite()) {
         return (0.0, 1.0);
     }
+    // Halved so the span and the margin cannot overflow.
+    let (lo, hi) = (lo.max(-f64::MAX / 4.0), hi.min(f64::MAX / 4.0));
     let span = hi - lo;
     let pad = if span > 0.0 {
         0.05 * span
@@ -59,11 +61,43 @@ fn padded(lo: f64, hi: f64) -> (f64, f64) {
     (lo - pad, hi + pad)
 }
 
-/// Time histories of one or more runs, a panel per output, runs overlaid with a legend.
+/// Time histories of one or more runs, a panel per output, runs overlaid with a legend,
+/// written to `path` (drawn in memory first: a failure leaves the file as it was).
 pub fn time_histories(path: &Path, title: &str, runs: &[(&str, &Simulation)]) -> Result<()> {
-    let root = SVGBackend::new(path, (1500, 1150)).into_drawing_area();
-    draw_histories(&root, title, runs).map_err(|e| plot_error(path, e))?;
-    root.present().map_err(|e| plot_error(path, e))
+    let svg = time_histories_svg(title, runs).map_err(|e| rendering_error(path, e))?;
+    write_file(path, &svg)
+}
+
+/// [`time_histories`] as SVG text.
+pub fn time_histories_svg(title: &str, runs: &[(&str, &Simulation)]) -> Result<String> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1500, 1150)).into_drawing_area();
+        draw_histories(&root, title, runs).map_err(in_memory)?;
+        root.present().map_err(in_memory)?;
+    }
+    Ok(svg)
+}
+
+fn in_memory<E: std::error::Error + Send + Sync>(err: DrawingAreaErrorKind<E>) -> Error {
+    plot_error(Path::new("<svg>"), err)
+}
+
+fn rendering_error(path: &Path, e: Error) -> Error {
+    match e {
+        Error::Io { source, .. } => Error::Io {
+            path: path.into(),
+            source,
+        },
+        other => other,
+    }
+}
+
+fn write_file(path: &Path, svg: &str) -> Result<()> {
+    std::fs::write(path, svg).map_err(|source| Error::Io {
+        path: path.into(),
+        source,
+    })
 }
 
 fn draw_histories<DB: DrawingBackend>(
@@ -98,7 +132,7 @@ fn draw_histories<DB: DrawingBackend>(
             .margin(8)
             .x_label_area_size(28)
             .y_label_area_size(62)
-            .build_cartesian_2d(t0..t_max.max(t0 + 1e-9), lo..hi)?;
+            .build_cartesian_2d(t0..t_max.max(t0 + 1e-9 * t0.abs().max(1.0)), lo..hi)?;
         chart
             .configure_mesh()
             .x_desc("t [s]")
@@ -145,7 +179,8 @@ fn nice_log_label(v: &f64) -> String {
 /// One line of a log-log diagram: a label and its `(x, y)` points.
 pub type Series = (String, Vec<(f64, f64)>);
 
-/// A log-log diagram with one line (and markers) per series.
+/// A log-log diagram with one line (and markers) per series, written to `path` (drawn in
+/// memory first).
 pub fn log_log(
     path: &Path,
     title: &str,
@@ -153,9 +188,19 @@ pub fn log_log(
     y_desc: &str,
     series: &[Series],
 ) -> Result<()> {
-    let root = SVGBackend::new(path, (900, 650)).into_drawing_area();
-    draw_log_log(&root, title, x_desc, y_desc, series).map_err(|e| plot_error(path, e))?;
-    root.present().map_err(|e| plot_error(path, e))
+    let svg = log_log_svg(title, x_desc, y_desc, series).map_err(|e| rendering_error(path, e))?;
+    write_file(path, &svg)
+}
+
+/// [`log_log`] as SVG text.
+pub fn log_log_svg(title: &str, x_desc: &str, y_desc: &str, series: &[Series]) -> Result<String> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (900, 650)).into_drawing_area();
+        draw_log_log(&root, title, x_desc, y_desc, series).map_err(in_memory)?;
+        root.present().map_err(in_memory)?;
+    }
+    Ok(svg)
 }
 
 fn draw_log_log<DB: DrawingBackend>(

@@ -11,6 +11,60 @@ use crate::ode::Stats;
 use crate::scenario::Scenario;
 use crate::sim::{EventKind, SampleKind, Simulation};
 
+/// A number in a short form that reads back to the same `f64`: Rust's shortest round-trip
+/// digits, in plain form for 1e-4 ≤ |x| < 1e16 and in exponent form outside (`1e-300`, not
+/// 300 zeros; Python's `repr` rule).
+///
+/// ```
+/// use evsim::report::Short;
+/// assert_eq!(Short(0.1).to_string(), "0.1");
+/// assert_eq!(Short(62.0).to_string(), "62");
+/// assert_eq!(Short(1e-300).to_string(), "1e-300");
+/// assert_eq!(Short(5e-324).to_string().parse::<f64>().unwrap(), 5e-324);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Short(pub f64);
+
+impl std::fmt::Display for Short {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let a = self.0.abs();
+        if a != 0.0 && a.is_finite() && !(1e-4..1e16).contains(&a) {
+            write!(f, "{:e}", self.0)
+        } else {
+            write!(f, "{}", self.0)
+        }
+    }
+}
+
+/// The longest `{}` form a CSV cell keeps; longer ones (tiny or huge magnitudes, up to 767
+/// digits for a subnormal) switch to exponent form. Ordinary values print as `{}` does.
+const MAX_PLAIN_CELL: usize = 24;
+
+fn cell(x: f64) -> String {
+    let plain = format!("{x}");
+    if plain.len() <= MAX_PLAIN_CELL {
+        plain
+    } else {
+        format!("{x:e}")
+    }
+}
+
+/// `x` with `decimals` digits after the point, as `{:.N}` prints it, unless that would be
+/// long (|x| ≥ 1e15): then `{:.Ne}`, so a runaway value cannot print hundreds of digits.
+///
+/// ```
+/// use evsim::report::fixed;
+/// assert_eq!(fixed(10.54321, 2), "10.54");
+/// assert_eq!(fixed(4.2e180, 3), "4.200e180");
+/// ```
+pub fn fixed(x: f64, decimals: usize) -> String {
+    if x.is_finite() && x.abs() >= 1e15 {
+        format!("{x:.decimals$e}")
+    } else {
+        format!("{x:.decimals$}")
+    }
+}
+
 /// A CSV column: its header (with the unit) and how to read it from a sample.
 type Column = (&'static str, fn(&Outputs) -> f64);
 
@@ -53,8 +107,8 @@ pub fn write_csv<W: Write>(sim: &Simulation, out: W) -> csv::Result<()> {
     let mut row: Vec<String> = Vec::with_capacity(header.len());
     for s in &sim.samples {
         row.clear();
-        // `{}` prints the shortest representation that reads back to the same f64.
-        row.extend(COLUMNS.iter().map(|(_, get)| format!("{}", get(&s.out))));
+        // The shortest representation that reads back to the same f64.
+        row.extend(COLUMNS.iter().map(|(_, get)| cell(get(&s.out))));
         row.push(if s.out.charging {
             "1".into()
         } else {
@@ -207,7 +261,7 @@ pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
         sim.scenario,
         v.battery_voltage,
         v.cutoff,
-        scenario.params.delta,
+        Short(scenario.params.delta),
         scenario.cycles,
         if scenario.cycles == 1 { "" } else { "s" },
         sim.solver,
@@ -226,48 +280,56 @@ pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
     row(
         &mut s,
         "top speed",
-        format!("{:.4} m/s at t = {:.2} s", sim.top_speed.1, sim.top_speed.0),
+        format!(
+            "{} m/s at t = {} s",
+            fixed(sim.top_speed.1, 4),
+            fixed(sim.top_speed.0, 2)
+        ),
     );
     row(
         &mut s,
         "final speed",
-        format!("{:.6} m/s at t = {} s", o.speed, o.t),
+        format!("{} m/s at t = {} s", fixed(o.speed, 6), Short(o.t)),
     );
-    row(&mut s, "distance", format!("{:.3} m", o.distance));
-    row(&mut s, "charge drawn", format!("{:.3} C", o.charge_drawn));
+    row(&mut s, "distance", format!("{} m", fixed(o.distance, 3)));
+    row(
+        &mut s,
+        "charge drawn",
+        format!("{} C", fixed(o.charge_drawn, 3)),
+    );
     row(
         &mut s,
         "charge regenerated",
-        format!("{:.3} C", o.charge_regenerated),
+        format!("{} C", fixed(o.charge_regenerated, 3)),
     );
     row(
         &mut s,
         "net charge drawn",
         format!(
-            "{:.3} C ({:.2} W*h from the battery)",
-            o.net_charge_drawn,
-            o.energy_battery / 3600.0
+            "{} C ({} W*h from the battery)",
+            fixed(o.net_charge_drawn, 3),
+            fixed(o.energy_battery / 3600.0, 2)
         ),
     );
     row(
         &mut s,
         "state of charge",
         format!(
-            "{:.4} % (q_batt {:.1} C, {:.4} V)",
-            100.0 * o.battery_charge / q0,
-            o.battery_charge,
-            o.battery_voltage
+            "{} % (q_batt {} C, {} V)",
+            fixed(100.0 * o.battery_charge / q0, 4),
+            fixed(o.battery_charge, 1),
+            fixed(o.battery_voltage, 4)
         ),
     );
     row(
         &mut s,
         "peak currents",
         format!(
-            "{:.2} A drawn at t = {:.2} s, {:.2} A charging at t = {:.2} s",
-            sim.peak_motor_current.1,
-            sim.peak_motor_current.0,
-            sim.peak_charging_current.1,
-            sim.peak_charging_current.0
+            "{} A drawn at t = {} s, {} A charging at t = {} s",
+            fixed(sim.peak_motor_current.1, 2),
+            fixed(sim.peak_motor_current.0, 2),
+            fixed(sim.peak_charging_current.1, 2),
+            fixed(sim.peak_charging_current.0, 2)
         ),
     );
     row(
@@ -291,10 +353,15 @@ pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
         ),
     );
     if !st.stiffness_detected_at.is_empty() {
+        let times: Vec<String> = st
+            .stiffness_detected_at
+            .iter()
+            .map(|&t| Short(t).to_string())
+            .collect();
         row(
             &mut s,
             "stiffness",
-            format!("DOPRI5's test fired at t = {:?}", st.stiffness_detected_at),
+            format!("DOPRI5's test fired at t = [{}]", times.join(", ")),
         );
     }
     s
@@ -316,11 +383,11 @@ pub fn event_table(sim: &Simulation) -> String {
         };
         let _ = writeln!(
             s,
-            "{:<14} {:>20.12} {:>14.6e} {:>12.4} {:>6}",
+            "{:<14} {:>20} {:>14.6e} {:>12} {:>6}",
             e.kind.to_string(),
-            e.t,
+            fixed(e.t, 12),
             e.speed,
-            e.stick_angle,
+            fixed(e.stick_angle, 4),
             edge
         );
     }

@@ -16,13 +16,46 @@
 //! [profile]
 //! points = [[0.0, 0.0], [2.0, 0.0], [12.0, 45.0]]   # [t (s), θ (deg)] rows
 //! ```
+//!
+//! Limits, each an input error (exit code 2) naming what is wrong:
+//!
+//! - the file is a regular file (not a directory, FIFO or device) of at most 16 MiB
+//!   ([`MAX_FILE_BYTES`]) and 1.5 million values ([`MAX_VALUES`]), UTF-8 encoded;
+//! - profile times are finite, within ±1e9 s, and increase; breakpoints closer than the time
+//!   tolerance, 1e-12 × max(the profile's span, |t|, 1 s), are **rejected** (not merged),
+//!   with the two points named; so is a `t_end` that close after a breakpoint, or to the
+//!   start. A zero crossing of θ that close to a breakpoint does not start a segment of its
+//!   own: a noisy measured angle like `[2.0, -1e-14]` is kept as it is (θ < 0, so the brakes
+//!   act from that breakpoint on), without a sliver of a segment before it;
+//! - `cycles` is a whole number from 1 to 1 000 000, and the repeated drive has at most
+//!   1 000 000 breakpoints and ends by t = 1e9 s;
+//! - every parameter, and every constant derived from them (capacitance, reciprocals, rates),
+//!   is finite and positive;
+//! - control characters in `name` and `description` are replaced by U+FFFD, and `name` has
+//!   at most 200 characters.
 
+use std::fmt::Write as _;
+use std::io::Read;
 use std::path::Path;
 
-use serde::{Deserialize, Serialize};
+use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::model::{BatteryVoltage, Cutoff, Params, StickProfile, Variants};
+use crate::model::{BatteryVoltage, Cutoff, MAX_CYCLES, Params, StickProfile, Variants};
+use crate::report::Short;
+
+/// The largest scenario file read, in bytes (16 MiB).
+pub const MAX_FILE_BYTES: u64 = 16 << 20;
+
+/// The most values (keys, arrays, array elements) a scenario file may hold: parsing takes
+/// about 150 bytes per value, so this bounds its memory (~250 MB) before it starts.
+pub const MAX_VALUES: usize = 1_500_000;
+
+/// The longest scenario name, in characters.
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// How much of an offending line or message an error quotes.
+const QUOTE_CHARS: usize = 60;
 
 /// A complete, validated description of one drive.
 #[derive(Debug, Clone, PartialEq)]
@@ -44,7 +77,7 @@ pub struct Scenario {
 }
 
 /// The TOML form of a scenario.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ScenarioFile {
     #[serde(default)]
@@ -57,7 +90,7 @@ struct ScenarioFile {
     cutoff: Cutoff,
     #[serde(default = "one")]
     cycles: i64,
-    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[serde(default)]
     t_end: Option<f64>,
     #[serde(default)]
     parameters: Params,
@@ -65,7 +98,7 @@ struct ScenarioFile {
     profile: Option<ProfileTable>,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ProfileTable {
     points: Vec<Vec<f64>>,
@@ -124,17 +157,15 @@ impl Scenario {
         }
         let path = Path::new(name_or_path);
         if !path.exists() {
-            return Err(Error::UnknownScenario(name_or_path.into()));
+            return Err(Error::UnknownScenario(quote(name_or_path)));
         }
         Scenario::from_file(path)
     }
 
-    /// Read and validate a TOML scenario file.
+    /// Read and validate a TOML scenario file: a regular file of at most [`MAX_FILE_BYTES`],
+    /// read through a bounded reader (a FIFO or `/dev/zero` is refused, not read).
     pub fn from_file(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|source| Error::Io {
-            path: path.into(),
-            source,
-        })?;
+        let text = read_bounded(path)?;
         let stem = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -148,6 +179,19 @@ impl Scenario {
     }
 
     fn parse(text: &str, origin: &str, default_name: &str) -> Result<Self> {
+        // Each value needs a `,`, `[` or `=` before it: counting them bounds the parser's work.
+        let values = text
+            .bytes()
+            .filter(|b| matches!(b, b',' | b'[' | b'='))
+            .count();
+        if values > MAX_VALUES {
+            return Err(Error::ScenarioFile {
+                path: origin.into(),
+                message: format!(
+                    "holds about {values} values (counting `,`, `[` and `=`), more than the {MAX_VALUES} a scenario may have"
+                ),
+            });
+        }
         let file: ScenarioFile = toml::from_str(text).map_err(|e| Error::ScenarioFile {
             path: origin.into(),
             message: describe_toml_error(&e, text),
@@ -172,11 +216,26 @@ impl Scenario {
         };
         let cycles = u32::try_from(file.cycles)
             .ok()
-            .filter(|c| *c >= 1)
-            .ok_or_else(|| Error::invalid("cycles", file.cycles, "must be a whole number >= 1"))?;
+            .filter(|c| (1..=MAX_CYCLES).contains(&u64::from(*c)))
+            .ok_or_else(|| {
+                Error::invalid(
+                    "cycles",
+                    file.cycles,
+                    format!("must be a whole number from 1 to {MAX_CYCLES}"),
+                )
+            })?;
+        let name = sanitize(&file.name.unwrap_or_else(|| default_name.to_string()));
+        let chars = name.chars().count();
+        if chars > MAX_NAME_CHARS {
+            return Err(Error::invalid(
+                "name",
+                quote(&name),
+                format!("has {chars} characters, more than {MAX_NAME_CHARS}"),
+            ));
+        }
         let scenario = Scenario {
-            name: file.name.unwrap_or_else(|| default_name.to_string()),
-            description: file.description.unwrap_or_default(),
+            name,
+            description: sanitize(&file.description.unwrap_or_default()),
             params: file.parameters,
             variants: Variants {
                 battery_voltage: file.battery_voltage,
@@ -196,16 +255,40 @@ impl Scenario {
         let profile = self.drive_profile()?;
         if let Some(t_end) = self.t_end {
             if !t_end.is_finite() {
-                return Err(Error::invalid("t_end", t_end, "must be a finite number"));
+                return Err(Error::invalid(
+                    "t_end",
+                    Short(t_end),
+                    "must be a finite number",
+                ));
             }
             if t_end <= profile.start() || t_end > profile.end() {
                 return Err(Error::invalid(
                     "t_end",
-                    t_end,
+                    Short(t_end),
                     format!(
                         "must lie in ({}, {}], the profile's span",
-                        profile.start(),
-                        profile.end()
+                        Short(profile.start()),
+                        Short(profile.end())
+                    ),
+                ));
+            }
+            // The last breakpoint at or before t_end: the horizon's last segment starts there.
+            let before = profile
+                .points()
+                .map(|(t, _)| t)
+                .take_while(|&t| t <= t_end)
+                .last()
+                .unwrap_or(profile.start());
+            let tol = profile.time_tolerance();
+            if t_end > before && t_end - before < tol {
+                return Err(Error::invalid(
+                    "t_end",
+                    Short(t_end),
+                    format!(
+                        "is {} s after the breakpoint at t = {}, closer than the time tolerance {} s: no step fits; put it on the breakpoint or further from it",
+                        Short(t_end - before),
+                        Short(before),
+                        Short(tol)
                     ),
                 ));
             }
@@ -225,49 +308,166 @@ impl Scenario {
     }
 
     /// The scenario as TOML that [`Scenario::from_toml_str`] reads back to an equal scenario.
+    /// Numbers print in their short round-trip form (`1e-300`, not 300 digits).
     pub fn to_toml(&self) -> String {
-        let file = ScenarioFile {
-            name: Some(self.name.clone()),
-            description: Some(self.description.clone()),
-            battery_voltage: self.variants.battery_voltage,
-            cutoff: self.variants.cutoff,
-            cycles: i64::from(self.cycles),
-            t_end: self.t_end,
-            parameters: self.params.clone(),
-            profile: Some(ProfileTable {
-                points: self.profile.points().map(|(t, a)| vec![t, a]).collect(),
-            }),
-        };
-        toml::to_string(&file).unwrap_or_else(|e| format!("# cannot serialise scenario: {e}\n"))
+        let mut s = String::new();
+        let _ = writeln!(s, "name = {}", toml_string(&self.name));
+        let _ = writeln!(s, "description = {}", toml_string(&self.description));
+        let _ = writeln!(s, "battery_voltage = \"{}\"", self.variants.battery_voltage);
+        let _ = writeln!(s, "cutoff = \"{}\"", self.variants.cutoff);
+        let _ = writeln!(s, "cycles = {}", self.cycles);
+        if let Some(t_end) = self.t_end {
+            let _ = writeln!(s, "t_end = {}", toml_float(t_end));
+        }
+        let _ = writeln!(s, "\n[parameters]");
+        for (name, value) in self.params.named_values() {
+            let _ = writeln!(s, "{name} = {}", toml_float(value));
+        }
+        let points: Vec<String> = self
+            .profile
+            .points()
+            .map(|(t, a)| format!("[{}, {}]", toml_float(t), toml_float(a)))
+            .collect();
+        let _ = writeln!(s, "\n[profile]\npoints = [{}]", points.join(", "));
+        s
     }
 }
 
-/// TOML errors come with a source excerpt over several lines. Keep one line: the parser's
-/// first line (which gives line and column), the offending source line (which names the key)
-/// and the message.
-fn describe_toml_error(err: &toml::de::Error, source: &str) -> String {
-    let full = err.to_string();
-    let head = full
-        .lines()
-        .map(str::trim)
-        .find(|l| !l.is_empty())
-        .unwrap_or("malformed TOML");
-    let message = err.message().trim();
-    let excerpt = err
-        .span()
-        .and_then(|span| {
-            let start = source[..span.start.min(source.len())]
-                .rfind('\n')
-                .map_or(0, |i| i + 1);
-            source[start..].lines().next()
+/// A float as TOML writes it: the short round-trip form, with `.0` where it would read as an
+/// integer.
+fn toml_float(x: f64) -> String {
+    if x.is_nan() {
+        return "nan".into();
+    }
+    if x.is_infinite() {
+        return if x > 0.0 { "inf" } else { "-inf" }.into();
+    }
+    let s = Short(x).to_string();
+    if s.contains(['.', 'e']) { s } else { s + ".0" }
+}
+
+/// A TOML basic string.
+fn toml_string(text: &str) -> String {
+    let mut s = String::with_capacity(text.len() + 2);
+    s.push('"');
+    for c in text.chars() {
+        match c {
+            '"' => s.push_str("\\\""),
+            '\\' => s.push_str("\\\\"),
+            c if c.is_control() => {
+                let _ = write!(s, "\\u{:04X}", c as u32);
+            }
+            c => s.push(c),
+        }
+    }
+    s.push('"');
+    s
+}
+
+/// Control characters (and the bidirectional overrides that reorder a terminal line)
+/// replaced by U+FFFD: names end up in summaries, titles and error lines.
+pub fn sanitize(text: &str) -> String {
+    text.chars()
+        .map(|c| {
+            if c.is_control() || matches!(c, '\u{202A}'..='\u{202E}' | '\u{2066}'..='\u{2069}') {
+                '\u{FFFD}'
+            } else {
+                c
+            }
         })
+        .collect()
+}
+
+/// The start of `text`, sanitised, for an error message.
+fn quote(text: &str) -> String {
+    quote_up_to(text, QUOTE_CHARS)
+}
+
+/// [`quote`] with room for a parser's message (which names what it expected).
+fn quote_long(text: &str) -> String {
+    quote_up_to(text, 2 * QUOTE_CHARS)
+}
+
+fn quote_up_to(text: &str, n: usize) -> String {
+    let mut q: String = sanitize(text).chars().take(n).collect();
+    if text.chars().nth(n).is_some() {
+        q.push('…');
+    }
+    q
+}
+
+/// Read a scenario file, refusing what is not a regular file of at most [`MAX_FILE_BYTES`].
+fn read_bounded(path: &Path) -> Result<String> {
+    let io = |source| Error::Io {
+        path: path.into(),
+        source,
+    };
+    let refuse = |what: String| Error::ScenarioFile {
+        path: path.display().to_string(),
+        message: what,
+    };
+    // Checked before opening: opening a FIFO blocks until someone writes to it.
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if meta.is_dir() {
+        return Err(refuse("is a directory, not a scenario file".into()));
+    }
+    if !meta.is_file() {
+        return Err(refuse(
+            "is not a regular file (a FIFO, device or socket); give a TOML file".into(),
+        ));
+    }
+    if meta.len() > MAX_FILE_BYTES {
+        return Err(refuse(format!(
+            "is {} bytes, more than the {MAX_FILE_BYTES} (16 MiB) a scenario file may have",
+            meta.len()
+        )));
+    }
+    let file = std::fs::File::open(path).map_err(io)?;
+    let mut bytes = Vec::new();
+    file.take(MAX_FILE_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(io)?;
+    if bytes.len() as u64 > MAX_FILE_BYTES {
+        return Err(refuse(format!(
+            "grew past {MAX_FILE_BYTES} bytes (16 MiB) while being read"
+        )));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        refuse(format!(
+            "is not UTF-8 text (invalid byte at offset {})",
+            e.utf8_error().valid_up_to()
+        ))
+    })
+}
+
+/// TOML errors come with a source excerpt over several lines. Keep one line: where (line and
+/// column), the start of the offending source line (which names the key) and the message,
+/// each quoted only up to [`QUOTE_CHARS`] characters so a huge line gives a short error.
+fn describe_toml_error(err: &toml::de::Error, source: &str) -> String {
+    let message = quote_long(err.message().trim());
+    let Some(span) = err.span() else {
+        return format!("TOML parse error: {message}");
+    };
+    let start = span.start.min(source.len());
+    let start = (0..=start)
+        .rev()
+        .find(|&i| source.is_char_boundary(i))
+        .unwrap_or(0);
+    let line_start = source[..start].rfind('\n').map_or(0, |i| i + 1);
+    let line = source[..line_start].bytes().filter(|&b| b == b'\n').count() + 1;
+    let column = source[line_start..start].chars().count() + 1;
+    let excerpt = source[line_start..]
+        .lines()
+        .next()
         .map(str::trim)
         .filter(|l| !l.is_empty());
     match excerpt {
-        Some(line) => format!("{head}: `{line}`: {message}"),
-        None => format!("{head}: {message}"),
+        Some(text) => format!(
+            "TOML parse error at line {line}, column {column}: `{}`: {message}",
+            quote(text)
+        ),
+        None => format!("TOML parse error at line {line}, column {column}: {message}"),
     }
-    .replace('\n', " ")
 }
 
 #[cfg(test)]
@@ -280,6 +480,46 @@ mod tests {
             let s = Scenario::builtin(name).unwrap();
             let back = Scenario::from_toml_str(&s.to_toml()).unwrap();
             assert_eq!(back, s, "{}", s.to_toml());
+        }
+    }
+
+    #[test]
+    fn extreme_numbers_print_short_and_round_trip() {
+        let text = "name = \"x\\u0007y\"\nt_end = 1.5e-5\n[parameters]\nmass = 1e-200\ndelta = 5e-7\n[profile]\npoints = [[-0.0, 0.0], [1e-5, 1e-30], [2e-5, -5e-324]]\n";
+        let s = Scenario::from_toml_str(text).unwrap();
+        assert_eq!(s.name, "x\u{FFFD}y");
+        let shown = s.to_toml();
+        for needle in [
+            "mass = 1e-200",
+            "t_end = 1.5e-5",
+            "[1e-5, 1e-30]",
+            "-5e-324]",
+            "capacity_ah = 180.0",
+        ] {
+            assert!(shown.contains(needle), "{needle} in {shown}");
+        }
+        assert!(shown.lines().all(|l| l.len() < 200), "{shown}");
+        assert_eq!(Scenario::from_toml_str(&shown).unwrap(), s);
+    }
+
+    #[test]
+    fn toml_errors_quote_only_the_start_of_a_long_line() {
+        let text = format!("[parameters]\nmass = \"{}\"\n", "9".repeat(100_000));
+        let err = Scenario::from_toml_str(&text).unwrap_err().to_string();
+        assert!(err.len() < 300, "{} characters", err.len());
+        assert!(err.contains("line 2") && err.contains("mass"), "{err}");
+    }
+
+    #[test]
+    fn t_end_must_leave_a_step_after_its_breakpoint() {
+        for (t_end, ok) in [
+            (2.0000000000000004, false),
+            (1e-300, false),
+            (2.0, true),
+            (2.5, true),
+        ] {
+            let r = Scenario::from_toml_str(&format!("t_end = {t_end:e}\n"));
+            assert_eq!(r.is_ok(), ok, "t_end = {t_end}: {r:?}");
         }
     }
 

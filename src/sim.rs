@@ -3,7 +3,11 @@
 //! segments and the integration restarted at every discontinuity. Runs on either backend
 //! through [`Integrator`]; the model never sees which.
 
+mod budget;
+
 use serde::Serialize;
+
+pub use budget::{Budget, BudgetExceeded, CHATTER_EVENTS, DEFAULT_MAX_EVENTS};
 
 use crate::error::{Error, Result};
 use crate::model::{Boundary, CHARGE_DRAWN, EvModel, MOMENTUM, N_STATES, Outputs, Segment};
@@ -12,6 +16,7 @@ use crate::ode::{
     AbsTol, Direction, Integrator, OdeSystem, SolverError, Stats, StepControl, StepOutcome,
     Tolerances,
 };
+use crate::report::Short;
 use crate::rk45::{Rk45, Rk45Config};
 use crate::scenario::Scenario;
 
@@ -63,9 +68,13 @@ pub enum Jacobian {
     DifferenceQuotient,
 }
 
-/// The default step budget per segment piece: 40× what RK45 needs in the stiffest piece of
-/// the built-in drives (the full stop's brake band, ~25 000 steps).
+/// The default step budget of a run: over 25× the most a built-in drive needs at any
+/// tolerance (RK45 on the full stop, ~37 000 steps at rtol 1e-13, most of them in the brake
+/// band).
 pub const DEFAULT_MAX_STEPS: u64 = 1_000_000;
+
+/// The default limit on trajectory rows (about 300 bytes each in memory).
+pub const DEFAULT_MAX_ROWS: u64 = 1_000_000;
 
 /// Solver and output options of a simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,10 +90,16 @@ pub struct SimOptions {
     pub jacobian: Jacobian,
     /// Spacing of the output grid, s.
     pub output_step: f64,
-    /// Most internal steps per segment piece (between restarts). The default,
+    /// Most internal steps of the whole run, over every segment and restart. The default,
     /// [`DEFAULT_MAX_STEPS`], stops a hopeless run (a tolerance the problem cannot meet
     /// takes ever smaller steps) instead of letting it run for hours; `None` removes it.
     pub max_steps: Option<u64>,
+    /// Most brake-band events (each a restart) of the whole run; `None`: no limit. Chattering
+    /// ends a run whatever this is ([`BudgetExceeded::Chattering`]).
+    pub max_events: Option<u64>,
+    /// Most trajectory rows the run may store, checked against [`estimated_rows`] before
+    /// any work; `None`: no limit.
+    pub max_rows: Option<u64>,
     /// Time tolerance of the located saturation-edge events, s.
     pub event_time_tol: f64,
 }
@@ -102,6 +117,8 @@ impl Default for SimOptions {
             jacobian: Jacobian::Analytic,
             output_step: 0.1,
             max_steps: Some(DEFAULT_MAX_STEPS),
+            max_events: Some(DEFAULT_MAX_EVENTS),
+            max_rows: Some(DEFAULT_MAX_ROWS),
             event_time_tol: 1e-12,
         }
     }
@@ -111,27 +128,37 @@ impl SimOptions {
     /// Check every option.
     pub fn validate(&self) -> Result<()> {
         if !(self.rtol.is_finite() && self.rtol > 0.0 && self.rtol < 1.0) {
-            return Err(Error::invalid("rtol", self.rtol, "must lie in (0, 1)"));
+            return Err(Error::invalid(
+                "rtol",
+                Short(self.rtol),
+                "must lie in (0, 1)",
+            ));
         }
         if let Some(a) = self.atol
             && !(a.is_finite() && a > 0.0)
         {
-            return Err(Error::invalid("atol", a, "must be finite and > 0"));
+            return Err(Error::invalid("atol", Short(a), "must be finite and > 0"));
         }
         if !(self.output_step.is_finite() && self.output_step > 0.0) {
             return Err(Error::invalid(
                 "output step",
-                self.output_step,
+                Short(self.output_step),
                 "must be finite and > 0",
             ));
         }
         if self.max_steps == Some(0) {
             return Err(Error::invalid("max steps", 0, "must be at least 1"));
         }
+        if self.max_events == Some(0) {
+            return Err(Error::invalid("max events", 0, "must be at least 1"));
+        }
+        if self.max_rows == Some(0) {
+            return Err(Error::invalid("max rows", 0, "must be at least 1"));
+        }
         if !(self.event_time_tol.is_finite() && self.event_time_tol > 0.0) {
             return Err(Error::invalid(
                 "event time tolerance",
-                self.event_time_tol,
+                Short(self.event_time_tol),
                 "must be finite and > 0",
             ));
         }
@@ -306,6 +333,38 @@ impl From<Error> for SimError {
     }
 }
 
+/// An upper bound on the rows a run of `scenario` stores at `output_step`, from the scenario
+/// alone, before any work: the output grid over the horizon, two rows per segment boundary
+/// (a profile interval and its zero crossing count as two segments) and the failure row.
+/// Band events add one row each, at most [`SimOptions::max_events`]. `inf` when the grid
+/// alone cannot be counted.
+pub fn estimated_rows(scenario: &Scenario, output_step: f64) -> Result<f64> {
+    let profile = scenario.drive_profile()?;
+    let (t0, t_end) = scenario.horizon()?;
+    let grid = ((t_end - t0) / output_step).floor() + 1.0;
+    let mut segments = 0u64;
+    let mut points = profile.points().peekable();
+    while let (Some((ta, a0)), Some(&(_, a1))) = (points.next(), points.peek()) {
+        if ta >= t_end {
+            break;
+        }
+        segments += if a0 * a1 < 0.0 { 2 } else { 1 };
+    }
+    Ok(grid + 2.0 * segments as f64 + 1.0)
+}
+
+/// [`Error::TooManyRows`] if `rows` (for `what`) exceed `max_rows`.
+pub fn check_rows(rows: f64, max_rows: Option<u64>, what: impl FnOnce() -> String) -> Result<()> {
+    match max_rows {
+        Some(limit) if rows.is_nan() || rows > limit as f64 => Err(Error::TooManyRows {
+            rows,
+            limit,
+            detail: what(),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Run a scenario.
 ///
 /// ```
@@ -321,6 +380,15 @@ pub fn simulate(
 ) -> std::result::Result<Simulation, SimError> {
     scenario.validate()?;
     options.validate()?;
+    let rows = estimated_rows(scenario, options.output_step)?;
+    check_rows(rows, options.max_rows, || {
+        let (t0, t_end) = scenario.horizon().unwrap_or((0.0, 0.0));
+        format!(
+            "a {} s horizon at an output step of {} s",
+            Short(t_end - t0),
+            Short(options.output_step)
+        )
+    })?;
     let profile = scenario.drive_profile()?;
     let (t0, t_end) = scenario.horizon()?;
     let segments = profile.segments(t_end);
@@ -373,7 +441,7 @@ pub fn simulate(
 }
 
 fn finish<I: Integrator<Problem = EvModel>>(
-    result: std::result::Result<(), SolverError>,
+    result: Result<()>,
     integ: &mut I,
     mut sim: Simulation,
 ) -> std::result::Result<Simulation, SimError> {
@@ -390,7 +458,7 @@ fn finish<I: Integrator<Problem = EvModel>>(
                 out,
             });
             Err(SimError {
-                error: Error::Solver(error),
+                error,
                 partial: Some(Box::new(sim)),
             })
         }
@@ -495,7 +563,7 @@ fn drive<I: Integrator<Problem = EvModel>>(
     segments: &[Segment],
     options: &SimOptions,
     sim: &mut Simulation,
-) -> std::result::Result<(), SolverError> {
+) -> Result<()> {
     let t_start = segments[0].t0;
     let mut run = Run {
         sim,
@@ -518,9 +586,10 @@ fn drive<I: Integrator<Problem = EvModel>>(
             interior_checks: 0,
         },
     );
-    let max_steps = options.max_steps.unwrap_or(u64::MAX);
+    let mut budget = Budget::new(options.max_steps, options.max_events);
     let mut buf = [0.0; N_STATES];
     for (k, seg) in segments.iter().enumerate() {
+        budget.new_segment();
         integ.problem_mut().set_segment(seg);
         if k > 0 {
             run.sim.stats.accumulate(&integ.stats());
@@ -542,18 +611,14 @@ fn drive<I: Integrator<Problem = EvModel>>(
             locator.start(integ)?;
         }
         let mut last_event = seg.t0;
-        let mut steps = 0u64;
         let (mut v_prev, _, mut accel_prev) = step_end(integ, seg.t0, &run.y)?;
         loop {
-            if steps == max_steps {
-                return Err(SolverError::TooManySteps {
-                    t: integ.t(),
-                    tout: seg.t1,
-                    max_steps,
-                });
-            }
-            steps += 1;
+            budget.step(integ.t(), t_end)?;
             let outcome = integ.step()?;
+            budget.check_progress(integ.t(), seg.t1)?;
+            if budget.stiffness_check_due() {
+                budget.check_stiffness(&integ.stats(), integ.t(), seg.t1)?;
+            }
             if brakes && let Some(events) = locator.next_event(integ)? {
                 let te = events[0].t;
                 run.grid_until(integ, te, [seg.t0, seg.t1, te])?;
@@ -566,6 +631,9 @@ fn drive<I: Integrator<Problem = EvModel>>(
                     record_band_event(&mut run, integ, e, &buf);
                 }
                 run.sample(integ, SampleKind::Event, te, &buf);
+                for e in &events {
+                    budget.band_event(e.t)?;
+                }
                 last_event = te;
                 if te < seg.t1 {
                     // The brake's derivative jumps at the edge: restart there, with fresh
@@ -575,7 +643,6 @@ fn drive<I: Integrator<Problem = EvModel>>(
                     integ.set_stop_time(seg.t1)?;
                     locator.start(integ)?;
                     run.sim.stats.restarts += 1;
-                    steps = 0;
                     (v_prev, _, accel_prev) = step_end(integ, te, &buf)?;
                     continue;
                 }
@@ -682,4 +749,64 @@ fn record_band_event<I: Integrator<Problem = EvModel>>(
         EventKind::BandExit
     };
     run.event(integ, kind, edge, e.t, state);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::StickProfile;
+
+    /// The estimate bounds the rows a run stores, and exceeds them at most by the grid rows
+    /// that fall on boundaries (each stored once, as boundary rows) and the failure row.
+    #[test]
+    fn estimated_rows_bound_the_rows_stored() {
+        let crossing = Scenario {
+            profile: StickProfile::new(&[(0.0, 30.0), (3.0, -15.0), (4.0, -15.0), (5.0, 0.0)])
+                .unwrap(),
+            ..Scenario::seed()
+        };
+        for scenario in [Scenario::seed(), Scenario::full_stop(), crossing] {
+            for output_step in [0.1, 0.37, 1.0, 100.0] {
+                let options = SimOptions {
+                    solver: SolverKind::Rk45,
+                    output_step,
+                    ..SimOptions::default()
+                };
+                let run = simulate(&scenario, &options).unwrap();
+                let band = run
+                    .events
+                    .iter()
+                    .filter(|e| matches!(e.kind, EventKind::BandEntry | EventKind::BandExit))
+                    .count();
+                let stored = (run.samples.len() - band) as f64;
+                let boundaries = run
+                    .samples
+                    .iter()
+                    .filter(|s| s.kind == SampleKind::Boundary)
+                    .count() as f64;
+                let estimate = estimated_rows(&scenario, output_step).unwrap();
+                assert!(
+                    stored <= estimate && estimate <= stored + boundaries / 2.0 + 2.0,
+                    "{}: {stored} rows, estimate {estimate}",
+                    scenario.name
+                );
+            }
+        }
+        let options = SimOptions {
+            output_step: 1e-6,
+            ..SimOptions::default()
+        };
+        let err = simulate(&Scenario::seed(), &options).unwrap_err().error;
+        assert!(
+            matches!(
+                err,
+                Error::TooManyRows {
+                    limit: DEFAULT_MAX_ROWS,
+                    ..
+                }
+            ),
+            "{err}"
+        );
+        assert!(err.is_input_error());
+    }
 }

@@ -39,6 +39,8 @@ pub struct StudyOptions {
     pub jacobian: Jacobian,
     /// Output grid spacing, s (the rows the error is measured on).
     pub output_step: f64,
+    /// Most trajectory rows of each run ([`SimOptions::max_rows`]).
+    pub max_rows: Option<u64>,
 }
 
 impl Default for StudyOptions {
@@ -56,6 +58,7 @@ impl Default for StudyOptions {
             reference_rtol: 1e-13,
             jacobian: Jacobian::Analytic,
             output_step: 0.1,
+            max_rows: SimOptions::default().max_rows,
         }
     }
 }
@@ -113,14 +116,22 @@ impl StudyOptions {
         Ok(())
     }
 
-    /// The tolerances studied, loosest first: `per_decade` per decade, both ends included.
+    /// The tolerances studied, loosest first: `per_decade` per decade, both ends included
+    /// (two ends less than a step apart are still both studied).
     pub fn tolerances(&self) -> Vec<f64> {
         let (a, b) = (self.rtol_from.log10(), self.rtol_to.log10());
-        let n = ((a - b) * f64::from(self.per_decade)).round().max(0.0) as u32;
+        let steps = ((a - b) * f64::from(self.per_decade)).round().max(0.0) as u32;
+        let n = if self.rtol_from > self.rtol_to {
+            steps.max(1)
+        } else {
+            0
+        };
         (0..=n)
             .map(|k| {
-                if n == 0 {
+                if k == 0 {
                     self.rtol_from
+                } else if k == n {
+                    self.rtol_to
                 } else {
                     10f64.powf(a + (b - a) * f64::from(k) / f64::from(n))
                 }
@@ -221,6 +232,7 @@ pub fn run_study(
     let base = SimOptions {
         jacobian: options.jacobian,
         output_step: options.output_step,
+        max_rows: options.max_rows,
         ..SimOptions::default()
     };
     let reference = simulate(

@@ -4,8 +4,12 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use evsim::model::{BatteryVoltage, Cutoff};
-use evsim::sim::{Jacobian, SolverKind};
+use evsim::model::{BatteryVoltage, Cutoff, MAX_CYCLES};
+use evsim::report::Short;
+use evsim::sim::{DEFAULT_MAX_EVENTS, DEFAULT_MAX_ROWS, Jacobian, SolverKind};
+
+/// The largest value --max-steps, --max-events and --max-rows take.
+pub const MAX_BUDGET: u64 = 1_000_000_000;
 
 /// Electric vehicle with CVT and regenerative braking, simulated from its bond-graph model.
 #[derive(Debug, Parser)]
@@ -69,7 +73,7 @@ pub struct ScenarioArgs {
     /// Override the battery-cutoff variant.
     #[arg(long, value_enum)]
     pub cutoff: Option<Cutoff>,
-    /// Play the stick profile this many times back to back (>= 1).
+    /// Play the stick profile this many times back to back (1 to 1000000).
     #[arg(long, allow_hyphen_values = true, value_parser = cycles, value_name = "N")]
     pub cycles: Option<u32>,
 }
@@ -92,9 +96,15 @@ pub struct SolverArgs {
     /// Output grid spacing, s.
     #[arg(long, allow_hyphen_values = true, value_parser = positive, default_value_t = 0.1, value_name = "DT")]
     pub output_step: f64,
-    /// Most internal steps between restarts.
-    #[arg(long, allow_hyphen_values = true, value_parser = at_least_one, default_value_t = evsim::sim::DEFAULT_MAX_STEPS, value_name = "N")]
+    /// Most internal steps of the whole run (at most 1e9).
+    #[arg(long, allow_hyphen_values = true, value_parser = budget, default_value_t = evsim::sim::DEFAULT_MAX_STEPS, value_name = "N")]
     pub max_steps: u64,
+    /// Most brake-band events (each a restart) of the whole run (at most 1e9).
+    #[arg(long, allow_hyphen_values = true, value_parser = budget, default_value_t = DEFAULT_MAX_EVENTS, value_name = "N")]
+    pub max_events: u64,
+    /// Most trajectory rows held in memory, checked before the run (at most 1e9).
+    #[arg(long, allow_hyphen_values = true, value_parser = budget, default_value_t = DEFAULT_MAX_ROWS, value_name = "N")]
+    pub max_rows: u64,
 }
 
 pub fn default_solver() -> SolverKind {
@@ -153,6 +163,10 @@ pub struct StudyArgs {
     /// Output grid spacing, s.
     #[arg(long, allow_hyphen_values = true, value_parser = positive, default_value_t = 0.1, value_name = "DT")]
     pub output_step: f64,
+    /// Most trajectory rows held in memory (the reference's and one run's), checked before
+    /// the study (at most 1e9).
+    #[arg(long, allow_hyphen_values = true, value_parser = budget, default_value_t = DEFAULT_MAX_ROWS, value_name = "N")]
+    pub max_rows: u64,
     /// Write the points as CSV.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
@@ -234,7 +248,7 @@ fn unit_interval(s: &str) -> Result<f64, String> {
     if v > 0.0 && v < 1.0 {
         Ok(v)
     } else {
-        Err(format!("{v} must lie strictly between 0 and 1"))
+        Err(format!("{} must lie strictly between 0 and 1", Short(v)))
     }
 }
 
@@ -243,28 +257,78 @@ fn positive(s: &str) -> Result<f64, String> {
     if v > 0.0 {
         Ok(v)
     } else {
-        Err(format!("{v} must be > 0"))
+        Err(format!("{} must be > 0", Short(v)))
     }
 }
 
-fn cycles(s: &str) -> Result<u32, String> {
-    let v: i64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{s}' is not a whole number"))?;
-    u32::try_from(v)
-        .ok()
-        .filter(|c| *c >= 1)
-        .ok_or_else(|| format!("{v} must be a whole number >= 1"))
+/// A whole number in `1..=max`, with a message that says which rule it breaks.
+fn whole(s: &str, max: u64) -> Result<u64, String> {
+    let t = s.trim();
+    let digits = t.strip_prefix('+').unwrap_or(t);
+    if !digits.is_empty() && digits.bytes().all(|b| b.is_ascii_digit()) {
+        // Any length of digits: too many is "too large", not "not a number".
+        let v = digits.trim_start_matches('0');
+        if v.is_empty() {
+            return Err(format!("{t} must be a whole number >= 1"));
+        }
+        return match v.parse::<u64>() {
+            Ok(n) if n <= max => Ok(n),
+            _ => Err(format!("{t} is too large: at most {max}")),
+        };
+    }
+    if let Some(d) = digits.strip_prefix('-')
+        && !d.is_empty()
+        && d.bytes().all(|b| b.is_ascii_digit())
+    {
+        return Err(format!("{t} must be a whole number >= 1"));
+    }
+    if t.strip_prefix('-').unwrap_or(t).parse::<f64>().is_ok() {
+        return Err(format!("{t} is not a whole number"));
+    }
+    Err(format!("'{s}' is not a whole number"))
 }
 
-fn at_least_one(s: &str) -> Result<u64, String> {
-    let v: i64 = s
-        .trim()
-        .parse()
-        .map_err(|_| format!("'{s}' is not a whole number"))?;
-    u64::try_from(v)
-        .ok()
-        .filter(|c| *c >= 1)
-        .ok_or_else(|| format!("{v} must be a whole number >= 1"))
+fn cycles(s: &str) -> Result<u32, String> {
+    let n = whole(s, MAX_CYCLES)?;
+    u32::try_from(n).map_err(|_| format!("{n} is too large: at most {MAX_CYCLES}"))
+}
+
+fn budget(s: &str) -> Result<u64, String> {
+    whole(s, MAX_BUDGET)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn whole_numbers_say_which_rule_they_break() {
+        assert_eq!(whole("12", 100), Ok(12));
+        assert_eq!(whole(" +007 ", 100), Ok(7));
+        for (text, needle) in [
+            ("0", ">= 1"),
+            ("000", ">= 1"),
+            ("-3", ">= 1"),
+            ("101", "at most 100"),
+            ("99999999999999999999999999", "at most 100"),
+            ("18446744073709551615", "at most 100"),
+            ("1.5", "not a whole number"),
+            ("1e6", "not a whole number"),
+            ("-inf", "not a whole number"),
+            ("many", "not a whole number"),
+            ("", "not a whole number"),
+        ] {
+            let err = whole(text, 100).unwrap_err();
+            assert!(err.contains(needle), "{text}: {err}");
+        }
+        assert!(
+            cycles("99999999999")
+                .unwrap_err()
+                .contains("at most 1000000")
+        );
+        assert_eq!(
+            budget("18446744073709551615").unwrap_err(),
+            "18446744073709551615 is too large: at most 1000000000"
+        );
+    }
 }

@@ -1,17 +1,19 @@
 //! The `evsim` commands: parse (clap), call the library, print.
 //!
 //! Exit codes: 0 success; 2 bad input (one line on stderr naming the problem); 1 a solver
-//! failure (CVODE's flag and the time reached on stderr, and whatever was computed still
-//! written).
+//! failure (the reason and the time reached on stderr; a partial trajectory goes to
+//! `NAME.partial.EXT` beside each requested file, which is left as it was), a study with
+//! failed points (after writing what succeeded), or an output that could not be written. A
+//! closed stdout pipe is not an error (see [`output`]).
 
 pub mod args;
+pub mod output;
 
-use std::fs::File;
-use std::io::{BufWriter, IsTerminal, Write};
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 
 use evsim::Error;
-use evsim::report::{self, Summary};
+use evsim::report::{self, Short, Summary};
 use evsim::scenario::{BUILTIN_NAMES, Scenario};
 use evsim::sim::{Jacobian, SimError, SimOptions, Simulation, SolverKind, simulate};
 use evsim::study::{self, StudyOptions};
@@ -20,6 +22,7 @@ use args::{
     Command, CompareArgs, DeltaStudyArgs, EventsArgs, ScenarioArgs, ScenarioCommand, SimulateArgs,
     SolverArgs, StudyArgs,
 };
+use output::{Output, check_distinct, emit};
 
 /// A failed command: its exit code and its one-line message.
 #[derive(Debug)]
@@ -56,17 +59,25 @@ pub fn run(command: Command) -> CliResult {
         Command::Compare(a) => compare_cmd(a),
         Command::DeltaStudy(a) => delta_cmd(a),
         Command::Scenario(ScenarioCommand::List) => {
+            let mut text = String::new();
             for name in BUILTIN_NAMES {
-                let s = Scenario::builtin(name).expect("built-in names resolve");
-                println!("{name:<10} {}", s.description);
+                if let Some(s) = Scenario::builtin(name) {
+                    text.push_str(&format!("{name:<10} {}\n", s.description));
+                }
             }
-            Ok(())
+            emit(&text)
         }
         Command::Scenario(ScenarioCommand::Show { name }) => {
-            print!("{}", Scenario::load(&name)?.to_toml());
-            Ok(())
+            emit(&Scenario::load(&name)?.to_toml())
         }
     }
+}
+
+/// The file behind a `--scenario` value, if it is not a built-in name.
+fn scenario_file(name: &str) -> Option<PathBuf> {
+    Scenario::builtin(name)
+        .is_none()
+        .then(|| PathBuf::from(name))
 }
 
 fn load_scenario(a: &ScenarioArgs) -> Result<Scenario, Failure> {
@@ -98,43 +109,45 @@ fn sim_options(a: &SolverArgs) -> Result<SimOptions, Failure> {
         jacobian: a.jacobian.unwrap_or(Jacobian::Analytic),
         output_step: a.output_step,
         max_steps: Some(a.max_steps),
+        max_events: Some(a.max_events),
+        max_rows: Some(a.max_rows),
         ..SimOptions::default()
     };
     options.validate()?;
     Ok(options)
 }
 
-/// Create an output file up front, so a bad path is reported before any work is done.
-fn create(path: &Path) -> Result<File, Failure> {
-    File::create(path).map_err(|e| Failure::input(format!("cannot write {}: {e}", path.display())))
-}
-
-fn write_with(
-    path: &Path,
-    file: File,
-    f: impl FnOnce(&mut BufWriter<File>) -> Result<(), String>,
-) -> CliResult {
-    let mut w = BufWriter::new(file);
-    f(&mut w)
-        .and_then(|_| w.flush().map_err(|e| e.to_string()))
-        .map_err(|e| internal(format!("writing {}: {e}", path.display())))
-}
-
-fn plot_runs(path: &Path, title: &str, runs: &[(&str, &Simulation)]) -> CliResult {
-    evsim::plot::time_histories(path, title, runs).map_err(internal)
+/// Check the optional output files of a command: each writable, none the same file as a
+/// scenario or as another output.
+fn prepare_outputs(
+    requested: &[(&'static str, Option<&Path>)],
+    scenarios: &[&str],
+) -> Result<Vec<Option<Output>>, Failure> {
+    let prepared: Vec<Option<Output>> = requested
+        .iter()
+        .map(|(_, p)| p.map(Output::prepare).transpose())
+        .collect::<Result<_, _>>()?;
+    let named: Vec<(&str, &Output)> = requested
+        .iter()
+        .zip(&prepared)
+        .filter_map(|((flag, _), o)| o.as_ref().map(|o| (*flag, o)))
+        .collect();
+    let inputs: Vec<PathBuf> = scenarios.iter().filter_map(|s| scenario_file(s)).collect();
+    check_distinct(&named, &inputs)?;
+    Ok(prepared)
 }
 
 /// A solver failure: exit code 1 (2 if the solver rejected an option), with the time reached
 /// and the files the partial trajectory went to.
-fn solver_failure(error: &Error, reached: Option<f64>, saved: &[&PathBuf]) -> Failure {
+fn solver_failure(error: &Error, reached: Option<f64>, saved: &[PathBuf]) -> Failure {
     let reached = reached
-        .map(|t| format!("; reached t = {t}"))
+        .map(|t| format!("; reached t = {}", Short(t)))
         .unwrap_or_default();
     let kept = if saved.is_empty() {
         String::new()
     } else {
         let names: Vec<String> = saved.iter().map(|p| p.display().to_string()).collect();
-        format!("; trajectory so far written to {}", names.join(", "))
+        format!("; the partial trajectory is in {}", names.join(", "))
     };
     Failure {
         code: if error.is_input_error() { 2 } else { 1 },
@@ -169,38 +182,50 @@ fn internal(e: impl std::fmt::Display) -> Failure {
     }
 }
 
-fn print_json(value: &impl serde::Serialize) -> CliResult {
-    println!("{}", serde_json::to_string_pretty(value).map_err(internal)?);
-    Ok(())
+fn json(value: &impl serde::Serialize) -> Result<String, Failure> {
+    let mut text = serde_json::to_string_pretty(value).map_err(internal)?;
+    text.push('\n');
+    Ok(text)
 }
 
 fn simulate_cmd(a: SimulateArgs) -> CliResult {
     let scenario = load_scenario(&a.scenario)?;
     let options = sim_options(&a.solver)?;
-    let csv_file = a.csv.as_deref().map(create).transpose()?;
-    let plot_file = a.plot.as_deref().map(create).transpose()?;
-    drop(plot_file); // plotters writes the file itself; creating it checked the path
+    let outputs = prepare_outputs(
+        &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
+        &[&a.scenario.scenario],
+    )?;
     let (sim, error) = run_keeping_partial(&scenario, &options)?;
+    // A partial run goes beside the requested files, which keep what they had.
+    let destination = |o: &Output| {
+        if error.is_some() {
+            o.partial()
+        } else {
+            Ok(o.clone())
+        }
+    };
     let mut saved = Vec::new();
-    if let (Some(path), Some(file)) = (&a.csv, csv_file) {
-        write_with(path, file, |w| {
-            report::write_csv(&sim, w).map_err(|e| e.to_string())
-        })?;
-        saved.push(path);
+    if let Some(out) = &outputs[0] {
+        let dest = destination(out)?;
+        dest.write(|w| report::write_csv(&sim, w).map_err(std::io::Error::other))?;
+        saved.push(dest.shown().to_path_buf());
     }
-    if let Some(path) = &a.plot {
+    if let Some(out) = &outputs[1] {
+        let dest = destination(out)?;
         let title = format!(
             "evsim: scenario '{}', {} at rtol {:e}",
             scenario.name, sim.solver, sim.rtol
         );
-        plot_runs(path, &title, &[(scenario.name.as_str(), &sim)])?;
-        saved.push(path);
+        let svg = evsim::plot::time_histories_svg(&title, &[(scenario.name.as_str(), &sim)])
+            .map_err(internal)?;
+        dest.write_str(&svg)?;
+        saved.push(dest.shown().to_path_buf());
     }
     if a.json {
         let summary = Summary::new(&sim, error.as_ref().map(|e| e.to_string()));
-        print_json(&summary)?;
+        emit(&json(&summary)?)?;
     } else {
-        print!("{}", report::human_summary(&scenario, &sim));
+        emit(&report::human_summary(&scenario, &sim))?;
     }
     match error {
         None => Ok(()),
@@ -214,9 +239,9 @@ fn events_cmd(a: EventsArgs) -> CliResult {
     let (sim, error) = run_keeping_partial(&scenario, &options)?;
     if a.json {
         let events = Summary::new(&sim, None).events;
-        print_json(&events)?;
+        emit(&json(&events)?)?;
     } else {
-        print!("{}", report::event_table(&sim));
+        emit(&report::event_table(&sim))?;
     }
     match error {
         None => Ok(()),
@@ -224,15 +249,41 @@ fn events_cmd(a: EventsArgs) -> CliResult {
     }
 }
 
-fn study_cmd(a: StudyArgs) -> CliResult {
-    let scenario = load_scenario(&a.scenario)?;
-    for s in &a.solvers {
+fn require_available(solvers: &[SolverKind]) -> CliResult {
+    for s in solvers {
         if !s.available() {
             return Err(Failure::input(format!(
                 "solver '{s}' is not in this build (no `sundials` feature)"
             )));
         }
     }
+    Ok(())
+}
+
+/// Exit code 1 if any point of a study failed (what succeeded is already written).
+fn failed_points<'a>(
+    what: &str,
+    parameter: &str,
+    failures: impl Iterator<Item = (SolverKind, f64, &'a str)>,
+    total: usize,
+) -> CliResult {
+    let failed: Vec<_> = failures.collect();
+    match failed.first() {
+        None => Ok(()),
+        Some((solver, value, why)) => Err(Failure {
+            code: 1,
+            message: format!(
+                "{} of {total} {what} points failed; the first, {solver} at {parameter} {}: {why}",
+                failed.len(),
+                Short(*value)
+            ),
+        }),
+    }
+}
+
+fn study_cmd(a: StudyArgs) -> CliResult {
+    let scenario = load_scenario(&a.scenario)?;
+    require_available(&a.solvers)?;
     let options = StudyOptions {
         solvers: a.solvers.clone(),
         rtol_from: a.rtol_from,
@@ -243,6 +294,7 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         reference_rtol: a.reference_rtol,
         jacobian: a.jacobian,
         output_step: a.output_step,
+        max_rows: Some(a.max_rows),
     };
     options.validate()?;
     if !options.reference().available() {
@@ -251,8 +303,18 @@ fn study_cmd(a: StudyArgs) -> CliResult {
             options.reference()
         )));
     }
-    let csv_file = a.csv.as_deref().map(create).transpose()?;
-    drop(a.plot.as_deref().map(create).transpose()?);
+    // The reference and one run are held at a time.
+    let rows = evsim::sim::estimated_rows(&scenario, options.output_step)?;
+    evsim::sim::check_rows(2.0 * rows, Some(a.max_rows), || {
+        format!(
+            "the reference and one run at an output step of {} s",
+            Short(options.output_step)
+        )
+    })?;
+    let outputs = prepare_outputs(
+        &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
+        &[&a.scenario.scenario],
+    )?;
     let total =
         (options.solvers.len() * options.tolerances().len()) as u64 * u64::from(options.repeats);
     let bar = if std::io::stderr().is_terminal() {
@@ -275,31 +337,37 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         b.finish_and_clear();
     }
     let study = result?;
-    if let (Some(path), Some(file)) = (&a.csv, csv_file) {
-        write_with(path, file, |w| {
-            study.write_csv(w).map_err(|e| e.to_string())
-        })?;
+    if let Some(out) = &outputs[0] {
+        out.write(|w| study.write_csv(w).map_err(std::io::Error::other))?;
     }
-    if let Some(path) = &a.plot {
+    if let Some(out) = &outputs[1] {
         let title = format!(
             "work-precision on '{}' (reference: {} at rtol {:e})",
             study.scenario, study.reference_solver, study.reference_rtol
         );
-        evsim::plot::log_log(
-            path,
+        let svg = evsim::plot::log_log_svg(
             &title,
             "median wall time [s]",
             "error (max relative, charge/speed/distance)",
             &study.series(),
         )
         .map_err(internal)?;
+        out.write_str(&svg)?;
     }
     if a.json {
-        print_json(&study)?;
+        emit(&json(&study)?)?;
     } else {
-        print!("{}", study.table());
+        emit(&study.table())?;
     }
-    Ok(())
+    failed_points(
+        "study",
+        "rtol",
+        study
+            .points
+            .iter()
+            .filter_map(|p| p.failure.as_deref().map(|f| (p.solver, p.rtol, f))),
+        study.points.len(),
+    )
 }
 
 fn compare_cmd(a: CompareArgs) -> CliResult {
@@ -312,7 +380,21 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
         .iter()
         .map(|s| Scenario::load(s))
         .collect::<Result<_, _>>()?;
-    drop(a.plot.as_deref().map(create).transpose()?);
+    // All runs are held at once.
+    let mut rows = 0.0;
+    for s in &scenarios {
+        s.validate()?;
+        rows += evsim::sim::estimated_rows(s, options.output_step)?;
+    }
+    evsim::sim::check_rows(rows, options.max_rows, || {
+        format!(
+            "{} runs compared at an output step of {} s",
+            scenarios.len(),
+            Short(options.output_step)
+        )
+    })?;
+    let names: Vec<&str> = a.scenarios.iter().map(String::as_str).collect();
+    let outputs = prepare_outputs(&[("--plot", a.plot.as_deref())], &names)?;
     let mut runs = Vec::new();
     for s in &scenarios {
         runs.push(simulate(s, &options).map_err(|e| {
@@ -320,40 +402,45 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
             solver_failure(&e.error, reached, &[])
         })?);
     }
-    if let Some(path) = &a.plot {
+    if let Some(out) = &outputs[0] {
         let labelled: Vec<(&str, &Simulation)> = scenarios
             .iter()
             .map(|s| s.name.as_str())
             .zip(runs.iter())
             .collect();
+        let shown: Vec<String> = a
+            .scenarios
+            .iter()
+            .map(|s| evsim::scenario::sanitize(s))
+            .collect();
         let title = format!(
             "evsim: {} compared, {} at rtol {:e}",
-            a.scenarios.join(" vs "),
+            shown.join(" vs "),
             options.solver,
             options.rtol
         );
-        plot_runs(path, &title, &labelled)?;
+        let svg = evsim::plot::time_histories_svg(&title, &labelled).map_err(internal)?;
+        out.write_str(&svg)?;
     }
     let summaries: Vec<Summary> = runs.iter().map(|r| Summary::new(r, None)).collect();
     if a.json {
-        print_json(&summaries)?;
-        return Ok(());
+        return emit(&json(&summaries)?);
     }
     type Row = (&'static str, fn(&Summary) -> String);
     let rows: [Row; 10] = [
-        ("top speed [m/s]", |s| format!("{:.4}", s.v_max)),
-        ("final speed [m/s]", |s| format!("{:.6}", s.final_state.v)),
-        ("distance [m]", |s| format!("{:.3}", s.final_state.x)),
-        ("charge drawn [C]", |s| format!("{:.3}", s.charge_drawn)),
+        ("top speed [m/s]", |s| report::fixed(s.v_max, 4)),
+        ("final speed [m/s]", |s| report::fixed(s.final_state.v, 6)),
+        ("distance [m]", |s| report::fixed(s.final_state.x, 3)),
+        ("charge drawn [C]", |s| report::fixed(s.charge_drawn, 3)),
         ("charge regenerated [C]", |s| {
-            format!("{:.3}", s.charge_regenerated)
+            report::fixed(s.charge_regenerated, 3)
         }),
         ("net charge drawn [C]", |s| {
-            format!("{:.3}", s.net_charge_drawn)
+            report::fixed(s.net_charge_drawn, 3)
         }),
-        ("battery energy [J]", |s| format!("{:.2}", s.energy_battery)),
+        ("battery energy [J]", |s| report::fixed(s.energy_battery, 2)),
         ("peak current [A]", |s| {
-            format!("{:.3}", s.peak_motor_current)
+            report::fixed(s.peak_motor_current, 3)
         }),
         ("band entries", |s| {
             s.events
@@ -366,33 +453,38 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
             format!("{} / {}", s.stats.steps, s.stats.rhs_evals)
         }),
     ];
-    print!("{:<24}", "");
+    let mut text = format!("{:<24}", "");
     for s in &summaries {
-        print!("{:>20}", s.scenario);
+        text.push_str(&format!("{:>20}", s.scenario));
     }
-    println!();
+    text.push('\n');
     for (name, get) in rows {
-        print!("{name:<24}");
+        text.push_str(&format!("{name:<24}"));
         for s in &summaries {
-            print!("{:>20}", get(s));
+            text.push_str(&format!("{:>20}", get(s)));
         }
-        println!();
+        text.push('\n');
     }
-    Ok(())
+    emit(&text)
 }
 
 fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
-    let scenario = load_scenario(&a.scenario)?;
-    for s in &a.solvers {
-        if !s.available() {
-            return Err(Failure::input(format!(
-                "solver '{s}' is not in this build (no `sundials` feature)"
-            )));
-        }
+    if a.scenario.delta.is_some() {
+        return Err(Failure::input(
+            "--delta does not apply to delta-study, which runs every δ of --deltas",
+        ));
     }
-    drop(a.plot.as_deref().map(create).transpose()?);
+    let scenario = load_scenario(&a.scenario)?;
+    require_available(&a.solvers)?;
+    // Every δ must make a valid scenario before any run.
+    for &d in &a.deltas {
+        let mut s = scenario.clone();
+        s.params.delta = d;
+        s.validate()?;
+    }
+    let outputs = prepare_outputs(&[("--plot", a.plot.as_deref())], &[&a.scenario.scenario])?;
     let points = study::delta_study(&scenario, &a.deltas, &a.solvers, a.rtol)?;
-    if let Some(path) = &a.plot {
+    if let Some(out) = &outputs[0] {
         let series: Vec<evsim::plot::Series> = a
             .solvers
             .iter()
@@ -401,7 +493,7 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
                     format!("{s} RHS evals"),
                     points
                         .iter()
-                        .filter(|p| p.solver == s)
+                        .filter(|p| p.solver == s && p.failure.is_none())
                         .map(|p| (p.delta, p.rhs_evals as f64))
                         .collect(),
                 )
@@ -411,13 +503,21 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
             "solver cost against the saturation width, '{}' at rtol {:e}",
             scenario.name, a.rtol
         );
-        evsim::plot::log_log(path, &title, "delta [rad/s]", "RHS evaluations", &series)
+        let svg = evsim::plot::log_log_svg(&title, "delta [rad/s]", "RHS evaluations", &series)
             .map_err(internal)?;
+        out.write_str(&svg)?;
     }
     if a.json {
-        print_json(&points)?;
+        emit(&json(&points)?)?;
     } else {
-        print!("{}", study::delta_table(&scenario.name, a.rtol, &points));
+        emit(&study::delta_table(&scenario.name, a.rtol, &points))?;
     }
-    Ok(())
+    failed_points(
+        "delta-study",
+        "delta",
+        points
+            .iter()
+            .filter_map(|p| p.failure.as_deref().map(|f| (p.solver, p.delta, f))),
+        points.len(),
+    )
 }

@@ -30,7 +30,10 @@ mod params;
 mod profile;
 
 pub use params::{BatteryVoltage, Cutoff, Params, Variants};
-pub use profile::{Boundary, MAX_ANGLE, Segment, StickProfile, StickSign};
+pub use profile::{
+    Boundary, MAX_ANGLE, MAX_BREAKPOINTS, MAX_CYCLES, MAX_TIME, Segment, StickProfile, StickSign,
+    TIME_TOLERANCE,
+};
 
 use nalgebra::DMatrixViewMut;
 use serde::Serialize;

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::report::Short;
 
 /// The vehicle's parameters, in the units a scenario file uses. `Default` is the case
 /// study's table (Sec. 6).
@@ -56,27 +57,98 @@ impl Default for Params {
 }
 
 impl Params {
-    /// Every physical parameter finite and > 0, and m_min < m_max.
+    /// Every physical parameter finite and > 0, m_min < m_max, and every constant the model
+    /// derives from them (capacitance, initial charge, reciprocals, rates) finite and > 0, so
+    /// that a value like `capacity_ah = 1e308` is an input error, not a NaN at run time.
     pub fn validate(&self) -> Result<()> {
-        for (name, value) in self.fields() {
+        for (name, value) in self.named_values() {
             if !value.is_finite() {
-                return Err(Error::invalid(name, value, "must be a finite number"));
+                return Err(Error::invalid(
+                    name,
+                    Short(value),
+                    "must be a finite number",
+                ));
             }
             if value <= 0.0 {
-                return Err(Error::invalid(name, value, "must be > 0"));
+                return Err(Error::invalid(name, Short(value), "must be > 0"));
             }
         }
         if self.ratio_min >= self.ratio_max {
             return Err(Error::invalid(
                 "ratio_min",
-                self.ratio_min,
-                format!("must be less than ratio_max = {}", self.ratio_max),
+                Short(self.ratio_min),
+                format!("must be less than ratio_max = {}", Short(self.ratio_max)),
             ));
+        }
+        for (k, (name, value)) in self.derived().into_iter().enumerate() {
+            // The first four divide; the rest only multiply, where an underflow to 0 is
+            // harmless (a brake band a googol wide brakes with a torque of ~0).
+            let ok = value.is_finite() && (value > 0.0 || k >= 4 && value == 0.0);
+            if !ok {
+                return Err(Error::invalid(
+                    name,
+                    Short(value),
+                    "must be finite and > 0; the parameters in it are too large or too small",
+                ));
+            }
         }
         Ok(())
     }
 
-    fn fields(&self) -> [(&'static str, f64); 12] {
+    /// The constants the model computes from the parameters, named with their formulas.
+    fn derived(&self) -> [(&'static str, f64); 15] {
+        let (m, rt) = (self.mass, self.tire_radius);
+        let r = self.resistance();
+        [
+            ("capacity 3600*capacity_ah [C]", self.capacity_coulombs()),
+            (
+                "capacitance C_b = 3600*capacity_ah/nominal_voltage",
+                self.capacitance(),
+            ),
+            (
+                "initial charge q10 = C_b*nominal_voltage",
+                self.initial_charge(),
+            ),
+            ("R_bA = battery_resistance + armature_resistance", r),
+            (
+                "1/C_b (C_b = 3600*capacity_ah/nominal_voltage)",
+                1.0 / self.capacitance(),
+            ),
+            (
+                "initial battery energy q10^2/(2*C_b)",
+                self.initial_charge() * self.initial_charge() / (2.0 * self.capacitance()),
+            ),
+            ("1/R_bA", 1.0 / r),
+            ("1/mass", 1.0 / m),
+            ("1/tire_radius", 1.0 / rt),
+            ("1/(mass*tire_radius)", 1.0 / (m * rt)),
+            ("1/ratio_min", 1.0 / self.ratio_min),
+            ("1/delta", 1.0 / self.delta),
+            (
+                "(ratio_max - ratio_min)/45",
+                (self.ratio_max - self.ratio_min) / 45.0,
+            ),
+            // The fastest rates of the Jacobian: the drive train at m_min, and the brake
+            // inside its saturation band.
+            // Divided one factor at a time, so no product overflows on the way.
+            (
+                "drive-train rate (torque_constant^2/R_bA + viscous_friction)/(ratio_min^2*mass*tire_radius^2)",
+                (self.torque_constant * self.torque_constant / r + self.viscous_friction)
+                    / self.ratio_min
+                    / self.ratio_min
+                    / m
+                    / rt
+                    / rt,
+            ),
+            (
+                "brake rate brake_torque/(delta*mass*tire_radius^2)",
+                self.brake_torque / self.delta / m / rt / rt,
+            ),
+        ]
+    }
+
+    /// The parameters with their names in a scenario file, in the file's order.
+    pub fn named_values(&self) -> [(&'static str, f64); 12] {
         [
             ("capacity_ah", self.capacity_ah),
             ("nominal_voltage", self.nominal_voltage),

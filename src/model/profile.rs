@@ -2,9 +2,25 @@
 //! and its split into segments of constant sign, on which the discrete modes are frozen.
 
 use crate::error::{Error, Result};
+use crate::report::Short;
 
 /// The stick's range of motion, in degrees.
 pub const MAX_ANGLE: f64 = 45.0;
+
+/// The largest |t| of a breakpoint, s (about 32 years): beyond it the horizon is capped.
+pub const MAX_TIME: f64 = 1e9;
+
+/// The most breakpoints of a drive (the profile repeated over its cycles): each is a restart
+/// and two trajectory rows, and the cap keeps memory bounded before any work is done.
+pub const MAX_BREAKPOINTS: usize = 1_000_000;
+
+/// The most times a profile can be repeated.
+pub const MAX_CYCLES: u64 = 1_000_000;
+
+/// Breakpoints must lie at least this fraction of the profile's span apart (and at least
+/// this many seconds, and this fraction of |t|, so every segment leaves room for steps the
+/// floating-point time can resolve). See [`StickProfile::time_tolerance`].
+pub const TIME_TOLERANCE: f64 = 1e-12;
 
 /// A piecewise-linear stick angle θ(t), in degrees, through validated breakpoints.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,8 +78,12 @@ impl Segment {
 }
 
 impl StickProfile {
-    /// A profile through `(t, θ)` points: at least two, strictly increasing finite times,
+    /// A profile through `(t, θ)` points: at least two and at most [`MAX_BREAKPOINTS`], finite
+    /// times within ±[`MAX_TIME`] that increase by at least [`StickProfile::time_tolerance`],
     /// finite angles within ±45°.
+    ///
+    /// Breakpoints closer than the tolerance are rejected, not merged: which angle the user
+    /// meant there is not for evsim to guess.
     pub fn new(points: &[(f64, f64)]) -> Result<Self> {
         if points.len() < 2 {
             return Err(Error::InvalidProfile(format!(
@@ -71,26 +91,56 @@ impl StickProfile {
                 points.len()
             )));
         }
+        if points.len() > MAX_BREAKPOINTS {
+            return Err(Error::InvalidProfile(format!(
+                "has {} points, more than the {MAX_BREAKPOINTS} a drive can have",
+                points.len()
+            )));
+        }
         for (k, &(t, theta)) in points.iter().enumerate() {
             if !t.is_finite() {
                 return Err(Error::InvalidProfile(format!(
-                    "point {k}: time {t} is not a finite number"
+                    "point {k}: time {} is not a finite number",
+                    Short(t)
+                )));
+            }
+            if t.abs() > MAX_TIME {
+                return Err(Error::InvalidProfile(format!(
+                    "point {k}: time {} s is beyond the longest drive, |t| <= {MAX_TIME:e} s",
+                    Short(t)
                 )));
             }
             if !theta.is_finite() {
                 return Err(Error::InvalidProfile(format!(
-                    "point {k}: angle {theta} is not a finite number"
+                    "point {k}: angle {} is not a finite number",
+                    Short(theta)
                 )));
             }
             if theta.abs() > MAX_ANGLE {
                 return Err(Error::InvalidProfile(format!(
-                    "point {k}: angle {theta} deg is outside the stick's range [-45, 45]"
+                    "point {k}: angle {} deg is outside the stick's range [-45, 45]",
+                    Short(theta)
                 )));
             }
             if k > 0 && t <= points[k - 1].0 {
                 return Err(Error::InvalidProfile(format!(
-                    "point {k}: time {t} does not increase (previous {})",
-                    points[k - 1].0
+                    "point {k}: time {} does not increase (previous {})",
+                    Short(t),
+                    Short(points[k - 1].0)
+                )));
+            }
+        }
+        let tol = time_tolerance(points[0].0, points[points.len() - 1].0);
+        for (k, w) in points.windows(2).enumerate() {
+            let gap = w[1].0 - w[0].0;
+            if gap < tol {
+                return Err(Error::InvalidProfile(format!(
+                    "points {k} and {} (t = {} and {}) are {} s apart, closer than the time tolerance {} s; merge them or move them apart",
+                    k + 1,
+                    Short(w[0].0),
+                    Short(w[1].0),
+                    Short(gap),
+                    Short(tol)
                 )));
             }
         }
@@ -98,6 +148,13 @@ impl StickProfile {
             times: points.iter().map(|p| p.0).collect(),
             angles: points.iter().map(|p| p.1).collect(),
         })
+    }
+
+    /// The shortest time between two breakpoints, or between a breakpoint and the horizon's
+    /// end: [`TIME_TOLERANCE`] × max(span, |start|, |end|, 1 s). A zero crossing of θ closer
+    /// than this to a breakpoint is not a segment of its own (see [`StickProfile::segments`]).
+    pub fn time_tolerance(&self) -> f64 {
+        time_tolerance(self.start(), self.end())
     }
 
     /// The default drive of MODEL.md: rest, upshift, cruise, downshift, coast, brake, hold,
@@ -148,10 +205,18 @@ impl StickProfile {
     }
 
     /// The profile played `cycles` times back to back. It must end at the angle it starts
-    /// with, or the repetition would make θ jump.
+    /// with, or the repetition would make θ jump; the whole drive must stay within
+    /// [`MAX_CYCLES`], [`MAX_BREAKPOINTS`] and [`MAX_TIME`] (checked before it is built).
     pub fn repeated(&self, cycles: u32) -> Result<Self> {
         if cycles == 0 {
             return Err(Error::invalid("cycles", 0, "must be at least 1"));
+        }
+        if u64::from(cycles) > MAX_CYCLES {
+            return Err(Error::invalid(
+                "cycles",
+                cycles,
+                format!("must be at most {MAX_CYCLES}"),
+            ));
         }
         if cycles == 1 {
             return Ok(self.clone());
@@ -159,10 +224,33 @@ impl StickProfile {
         let (first, last) = (self.angles[0], self.angles[self.angles.len() - 1]);
         if first != last {
             return Err(Error::InvalidProfile(format!(
-                "cannot repeat a profile that starts at {first} deg and ends at {last} deg"
+                "cannot repeat a profile that starts at {} deg and ends at {} deg",
+                Short(first),
+                Short(last)
             )));
         }
+        let breakpoints = (self.times.len() as u64 - 1) * u64::from(cycles) + 1;
+        if breakpoints > MAX_BREAKPOINTS as u64 {
+            return Err(Error::invalid(
+                "cycles",
+                cycles,
+                format!(
+                    "the repeated profile would have {breakpoints} breakpoints, more than {MAX_BREAKPOINTS}"
+                ),
+            ));
+        }
         let period = self.end() - self.start();
+        let end = self.start() + period * f64::from(cycles);
+        if end > MAX_TIME {
+            return Err(Error::invalid(
+                "cycles",
+                cycles,
+                format!(
+                    "the drive would end at t = {} s, beyond the longest drive (t <= {MAX_TIME:e} s)",
+                    Short(end)
+                ),
+            ));
+        }
         let mut points: Vec<(f64, f64)> = self.points().collect();
         for c in 1..cycles {
             let shift = period * c as f64;
@@ -174,11 +262,24 @@ impl StickProfile {
     /// The segments up to `t_end`, in order: the profile's intervals, each split at an
     /// interior zero crossing of θ (computed from the two breakpoints, so θ is exactly zero
     /// at the new boundary).
+    ///
+    /// A zero crossing within [`StickProfile::time_tolerance`] of either end of its interval
+    /// does not split it: the sliver of the other sign (a noisy angle like −1e−14° at a
+    /// breakpoint) is not a segment the solvers could step through. The interval keeps the
+    /// sign of its longer side. Likewise a last interval shorter than the tolerance, cut off
+    /// by `t_end`, is absorbed by the segment before it.
     pub fn segments(&self, t_end: f64) -> Vec<Segment> {
-        let mut out = Vec::new();
+        let tol = self.time_tolerance();
+        let mut out: Vec<Segment> = Vec::new();
         for k in 0..self.times.len() - 1 {
             let (t0, t1) = (self.times[k], self.times[k + 1].min(t_end));
             if t0 >= t_end {
+                break;
+            }
+            if t1 - t0 < tol
+                && let Some(last) = out.last_mut()
+            {
+                last.t1 = t1;
                 break;
             }
             let (a0, a1full) = (self.angles[k], self.angles[k + 1]);
@@ -188,8 +289,8 @@ impl StickProfile {
                 a1full
             };
             let kind = Boundary::Breakpoint;
-            if a0 * a1 < 0.0 {
-                let tz = t0 + (t1 - t0) * a0 / (a0 - a1);
+            let tz = t0 + (t1 - t0) * a0 / (a0 - a1);
+            if a0 * a1 < 0.0 && tz - t0 >= tol && t1 - tz >= tol {
                 out.push(Segment {
                     t0,
                     t1: tz,
@@ -207,7 +308,12 @@ impl StickProfile {
                     starts_at: Boundary::ZeroCrossing,
                 });
             } else {
-                let sign = sign_of(if a0 != 0.0 { a0 } else { a1 });
+                let sign = if a0 * a1 < 0.0 {
+                    // A crossing at one end: the side that lasts decides.
+                    sign_of(if tz - t0 < tol { a1 } else { a0 })
+                } else {
+                    sign_of(if a0 != 0.0 { a0 } else { a1 })
+                };
                 out.push(Segment {
                     t0,
                     t1,
@@ -220,6 +326,11 @@ impl StickProfile {
         }
         out
     }
+}
+
+/// [`TIME_TOLERANCE`] × max(t1 − t0, |t0|, |t1|, 1 s).
+fn time_tolerance(t0: f64, t1: f64) -> f64 {
+    TIME_TOLERANCE * (t1 - t0).max(t0.abs()).max(t1.abs()).max(1.0)
 }
 
 fn sign_of(theta: f64) -> StickSign {
@@ -280,6 +391,61 @@ mod tests {
     }
 
     #[test]
+    fn a_zero_crossing_at_a_breakpoint_is_not_a_segment() {
+        use StickSign::*;
+        // A noisy measured angle: the crossing lies 1e-15 s before the breakpoint.
+        let p = StickProfile::new(&[(0.0, 0.0), (1.0, 10.0), (2.0, -1e-14), (3.0, 0.0)]).unwrap();
+        let segs = p.segments(3.0);
+        let signs: Vec<StickSign> = segs.iter().map(|s| s.sign).collect();
+        assert_eq!(signs, [Positive, Positive, Negative]);
+        assert_eq!((segs[1].t1, segs[2].t0), (2.0, 2.0));
+        // The crossing rounds onto the breakpoint itself; and one just after the start.
+        let p = StickProfile::new(&[(0.0, 10.0), (1.0, -1e-300), (2.0, 0.0)]).unwrap();
+        let signs: Vec<StickSign> = p.segments(2.0).iter().map(|s| s.sign).collect();
+        assert_eq!(signs, [Positive, Negative]);
+        let p = StickProfile::new(&[(0.0, -1e-300), (1.0, 10.0)]).unwrap();
+        let segs = p.segments(1.0);
+        assert_eq!((segs.len(), segs[0].sign), (1, Positive));
+        // A crossing clear of the tolerance still splits.
+        let p = StickProfile::new(&[(0.0, 10.0), (1.0, -1e-9)]).unwrap();
+        assert_eq!(p.segments(1.0).len(), 2);
+        for w in p.segments(1.0).windows(2) {
+            assert!(w[1].t0 - w[0].t0 >= p.time_tolerance());
+        }
+    }
+
+    #[test]
+    fn breakpoints_closer_than_the_tolerance_are_rejected() {
+        let err = StickProfile::new(&[(0.0, 0.0), (1.0, 0.0), (1.0 + 2e-16, 10.0), (5.0, 10.0)])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("points 1 and 2") && err.contains("5e-12"),
+            "{err}"
+        );
+        // 1e-12 of the span, but at least 1e-12 s, and a fraction of |t|.
+        assert!((StickProfile::seed().time_tolerance() - 62e-12).abs() < 1e-24);
+        let short = StickProfile::new(&[(0.0, 0.0), (1e-3, 1.0)]).unwrap();
+        assert_eq!(short.time_tolerance(), 1e-12);
+        let late = StickProfile::new(&[(1e8, 0.0), (1e8 + 10.0, 1.0)]).unwrap();
+        assert!((late.time_tolerance() / 1e-4 - 1.0).abs() < 1e-6);
+        assert!(StickProfile::new(&[(1e8, 0.0), (1e8 + 1e-5, 1.0)]).is_err());
+    }
+
+    #[test]
+    fn the_repeated_drive_is_capped_before_it_is_built() {
+        let p = StickProfile::seed();
+        for (cycles, needle) in [(u32::MAX, "at most 1000000"), (1_000_000, "breakpoints")] {
+            let err = p.repeated(cycles).unwrap_err().to_string();
+            assert!(err.contains(needle), "{cycles}: {err}");
+        }
+        let long = StickProfile::new(&[(0.0, 0.0), (1e4, 10.0), (2e4, 0.0)]).unwrap();
+        let err = long.repeated(100_000).unwrap_err().to_string();
+        assert!(err.contains("1e9"), "{err}");
+        assert!(long.repeated(50_000).is_ok());
+    }
+
+    #[test]
     fn invalid_profiles_are_rejected_with_the_point() {
         for (pts, needle) in [
             (vec![(0.0, 0.0)], "at least two"),
@@ -287,6 +453,8 @@ mod tests {
             (vec![(0.0, 0.0), (1.0, 46.0)], "outside"),
             (vec![(0.0, f64::NAN), (1.0, 0.0)], "finite"),
             (vec![(0.0, 0.0), (f64::INFINITY, 0.0)], "finite"),
+            (vec![(0.0, 0.0), (2e9, 0.0)], "longest drive"),
+            (vec![(0.0, 0.0), (1e300, 0.0)], "1e300 s"),
         ] {
             let err = StickProfile::new(&pts).unwrap_err().to_string();
             assert!(err.contains(needle), "{err}");
