@@ -343,9 +343,10 @@ fn bad_input_gets_one_line_and_exit_code_2() {
 }
 
 #[test]
-fn a_solver_failure_exits_1_and_keeps_the_trajectory() {
+fn a_solver_failure_exits_1_and_keeps_the_trajectory_beside_the_file() {
     let dir = tempfile::tempdir().unwrap();
-    let csv = dir.path().join("partial.csv");
+    let csv = dir.path().join("run.csv");
+    std::fs::write(&csv, "the user's earlier run\n").unwrap();
     let o = evsim(&[
         "simulate",
         "--solver",
@@ -359,10 +360,15 @@ fn a_solver_failure_exits_1_and_keeps_the_trajectory() {
     let err = stderr(&o);
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(
-        err.contains("reached t = 2.0") && err.contains("partial.csv"),
+        err.contains("reached t = 2.0") && err.contains("run.partial.csv"),
         "{err}"
     );
-    let rows = std::fs::read_to_string(&csv).unwrap();
+    // The requested file keeps what it had; the partial trajectory is named as such.
+    assert_eq!(
+        std::fs::read_to_string(&csv).unwrap(),
+        "the user's earlier run\n"
+    );
+    let rows = std::fs::read_to_string(dir.path().join("run.partial.csv")).unwrap();
     assert!(rows.lines().count() > 20, "partial trajectory kept");
     assert!(
         rows.lines().last().unwrap().ends_with("failure"),
