@@ -1773,6 +1773,24 @@ fn odd_scenario_files() {
                 Err(format!("rtols {rtols:?}"))
             }
         }),
+        case(
+            "study --solvers rk45,rk45",
+            &["study", "--solvers", "rk45,rk45"],
+        )
+        .exit(2)
+        .needle("twice"),
+        case(
+            "delta-study with 10 000 deltas",
+            &[
+                "delta-study",
+                "--solvers",
+                "rk45",
+                "--deltas",
+                &vec!["1e-2"; 10_000].join(","),
+            ],
+        )
+        .exit(2)
+        .needle("more than 100"),
         case("study --per-decade 21", &["study", "--per-decade", "21"])
             .exit(2)
             .needle("--per-decade"),

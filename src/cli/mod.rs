@@ -151,7 +151,16 @@ fn solver_failure(error: &Error, reached: Option<f64>, saved: &[PathBuf]) -> Fai
     };
     Failure {
         code: if error.is_input_error() { 2 } else { 1 },
-        message: format!("{error}{reached}{kept}"),
+        // Room for the time and the files at the end of the one line.
+        message: format!("{}{reached}{kept}", clip(&error.to_string(), 190)),
+    }
+}
+
+/// The first `n` characters of `text`, with an ellipsis if there were more.
+fn clip(text: &str, n: usize) -> String {
+    match text.char_indices().nth(n) {
+        Some((i, _)) => format!("{}…", &text[..i]),
+        None => text.to_string(),
     }
 }
 
@@ -249,12 +258,20 @@ fn events_cmd(a: EventsArgs) -> CliResult {
     }
 }
 
+/// The most δ values of one δ study.
+const MAX_DELTAS: usize = 100;
+
+/// Every solver of `--solvers` in this build, and each named once (a repeat would only
+/// repeat the work).
 fn require_available(solvers: &[SolverKind]) -> CliResult {
-    for s in solvers {
+    for (k, s) in solvers.iter().enumerate() {
         if !s.available() {
             return Err(Failure::input(format!(
                 "solver '{s}' is not in this build (no `sundials` feature)"
             )));
+        }
+        if solvers[..k].contains(s) {
+            return Err(Failure::input(format!("--solvers names '{s}' twice")));
         }
     }
     Ok(())
@@ -476,6 +493,12 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
     }
     let scenario = load_scenario(&a.scenario)?;
     require_available(&a.solvers)?;
+    if a.deltas.len() > MAX_DELTAS {
+        return Err(Failure::input(format!(
+            "--deltas has {} values, more than {MAX_DELTAS}",
+            a.deltas.len()
+        )));
+    }
     // Every δ must make a valid scenario before any run.
     for &d in &a.deltas {
         let mut s = scenario.clone();
