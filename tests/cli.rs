@@ -360,7 +360,7 @@ fn a_solver_failure_exits_1_and_keeps_the_trajectory_beside_the_file() {
     let err = stderr(&o);
     assert_eq!(err.lines().count(), 1, "{err}");
     assert!(
-        err.contains("reached t = 2.0") && err.contains("run.partial.csv"),
+        err.contains("at t = 2.0") && err.contains("run.partial.csv"),
         "{err}"
     );
     // The requested file keeps what it had; the partial trajectory is named as such.

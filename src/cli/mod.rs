@@ -140,9 +140,12 @@ fn prepare_outputs(
 /// A solver failure: exit code 1 (2 if the solver rejected an option), with the time reached
 /// and the files the partial trajectory went to.
 fn solver_failure(error: &Error, reached: Option<f64>, saved: &[PathBuf]) -> Failure {
-    let reached = reached
-        .map(|t| format!("; reached t = {}", Short(t)))
-        .unwrap_or_default();
+    let text = error.to_string();
+    // Most failures say where they happened; the others get the time reached.
+    let reached = match reached {
+        Some(t) if !text.contains("at t = ") => format!("; reached t = {}", Short(t)),
+        _ => String::new(),
+    };
     let kept = if saved.is_empty() {
         String::new()
     } else {
@@ -151,8 +154,8 @@ fn solver_failure(error: &Error, reached: Option<f64>, saved: &[PathBuf]) -> Fai
     };
     Failure {
         code: if error.is_input_error() { 2 } else { 1 },
-        // Room for the time and the files at the end of the one line.
-        message: format!("{}{reached}{kept}", clip(&error.to_string(), 190)),
+        // Room for the files at the end of the one line.
+        message: format!("{}{reached}{kept}", clip(&text, 230)),
     }
 }
 

@@ -330,7 +330,9 @@ impl StickProfile {
 
 /// [`TIME_TOLERANCE`] × max(t1 − t0, |t0|, |t1|, 1 s).
 fn time_tolerance(t0: f64, t1: f64) -> f64 {
-    TIME_TOLERANCE * (t1 - t0).max(t0.abs()).max(t1.abs()).max(1.0)
+    // Divided by 1e12 (exact) rather than multiplied by 1e-12 (not), so a span of 62 s
+    // gives 6.2e-11 and messages read as they should.
+    (t1 - t0).max(t0.abs()).max(t1.abs()).max(1.0) / TIME_TOLERANCE.recip()
 }
 
 fn sign_of(theta: f64) -> StickSign {
