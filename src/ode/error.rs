@@ -81,14 +81,10 @@ pub enum SolverError {
         /// The limit.
         max_steps: u64,
     },
-    /// More restarts after events than allowed over the run.
-    #[error("more than {max_restarts} restarts after events, at t = {t}")]
-    TooManyRestarts {
-        /// Time reached.
-        t: f64,
-        /// The limit.
-        max_restarts: u64,
-    },
+    /// A budget of the run other than its steps ran out, or the run was found hopeless
+    /// (chattering, stiffness, a collapsed step size).
+    #[error("{0}")]
+    Budget(super::budget::BudgetExceeded),
     /// An observer of the run gave up (an output it could not write, say).
     #[error("{what} failed at t = {t}: {message}")]
     Observer {
@@ -139,9 +135,9 @@ impl SolverError {
             SolverError::Callback { t, .. }
             | SolverError::StepSizeTooSmall { t, .. }
             | SolverError::TooManySteps { t, .. }
-            | SolverError::TooManyRestarts { t, .. }
             | SolverError::Observer { t, .. }
             | SolverError::NonFinite { t } => Some(*t),
+            SolverError::Budget(b) => Some(b.time()),
             SolverError::InvalidOption { .. } | SolverError::TimeOutOfRange { .. } => None,
         }
     }
