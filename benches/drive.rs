@@ -7,7 +7,7 @@ use std::time::Duration;
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use evsim::model::{EvModel, MOMENTUM, N_STATES, StickProfile};
 use evsim::ode::OdeSystem;
-use evsim::scenario::Scenario;
+use evsim::scenario::{Scenario, ScenarioSpec};
 use evsim::ode::JacobianSource as Jacobian;
 use evsim::sim::{CvodeSettings, SimOptions, SolverKind, simulate};
 
@@ -73,10 +73,10 @@ fn horizon(c: &mut Criterion) {
     let mut group = c.benchmark_group("horizon/full-stop-1e-8");
     group.sample_size(10);
     for cycles in [1u32, 4, 16] {
-        let scenario = Scenario {
+        let scenario = Scenario::new(ScenarioSpec {
             cycles,
-            ..Scenario::full_stop()
-        };
+            ..Scenario::full_stop().into_spec()
+        }).unwrap();
         for (label, solver, jacobian) in backends().into_iter().filter(|b| b.0 != "cvode-dq-jac") {
             let options = SimOptions {
                 solver,

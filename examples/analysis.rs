@@ -13,7 +13,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use evsim::model::{BatteryVoltage, Cutoff, Outputs, Params, Variants};
-use evsim::scenario::Scenario;
+use evsim::scenario::{Scenario, ScenarioSpec};
 use evsim::sim::{EventKind, SampleKind, SimOptions, Simulation, SolverKind, simulate};
 use evsim::study::delta_study;
 
@@ -75,14 +75,14 @@ fn sig(x: f64, digits: usize) -> String {
 fn document(figures: &Path) -> String {
     let seed_sc = Scenario::seed();
     let full_sc = Scenario::full_stop();
-    let consistent_sc = Scenario {
+    let consistent_sc = Scenario::new(ScenarioSpec {
         name: "consistent".into(),
         variants: Variants {
             battery_voltage: BatteryVoltage::Consistent,
             cutoff: Cutoff::Zero,
         },
-        ..Scenario::seed()
-    };
+        ..ScenarioSpec::seed()
+    }).unwrap();
     let seed = run(&seed_sc);
     let full = run(&full_sc);
     let consistent = run(&consistent_sc);
@@ -238,10 +238,10 @@ fn document(figures: &Path) -> String {
     );
 
     // (c) the linear capacitor.
-    let cycles16 = run(&Scenario {
+    let cycles16 = run(&Scenario::new(ScenarioSpec {
         cycles: 16,
-        ..Scenario::full_stop()
-    });
+        ..Scenario::full_stop().into_spec()
+    }).unwrap());
     let c16 = cycles16.last().unwrap().out;
     let per_cycle = fe.net_charge_drawn;
     let _ = writeln!(

@@ -57,9 +57,10 @@ pub const MAX_NAME_CHARS: usize = 200;
 /// How much of an offending line or message an error quotes.
 const QUOTE_CHARS: usize = 60;
 
-/// A complete, validated description of one drive.
+/// The parts of a scenario, as a user or a file gives them: not yet checked. A [`Scenario`]
+/// is made from one by [`Scenario::new`], which validates it once.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Scenario {
+pub struct ScenarioSpec {
     /// Name, for reports.
     pub name: String,
     /// One line on what it shows.
@@ -74,6 +75,26 @@ pub struct Scenario {
     pub cycles: u32,
     /// End of the horizon (default: the end of the repeated profile).
     pub t_end: Option<f64>,
+}
+
+/// A complete, validated description of one drive: constructed only through validation
+/// ([`Scenario::new`], the built-ins, a file), so nothing downstream checks it again. It
+/// reads as its [`ScenarioSpec`] (`scenario.params`, `scenario.name`, …); to change one,
+/// [`Scenario::with`] makes a validated copy.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scenario {
+    spec: ScenarioSpec,
+    /// The profile repeated `cycles` times.
+    drive: StickProfile,
+    /// Start and end of the horizon.
+    horizon: (f64, f64),
+}
+
+impl std::ops::Deref for Scenario {
+    type Target = ScenarioSpec;
+    fn deref(&self) -> &ScenarioSpec {
+        &self.spec
+    }
 }
 
 /// The TOML form of a scenario.
@@ -112,24 +133,61 @@ fn one() -> i64 {
 pub const BUILTIN_NAMES: [&str; 2] = ["seed", "full-stop"];
 
 impl Scenario {
+    /// Validate `spec`: parameters, the repeated profile and the horizon.
+    pub fn new(spec: ScenarioSpec) -> Result<Self> {
+        spec.validate()?;
+        let drive = spec.profile.repeated(spec.cycles)?;
+        let horizon = (drive.start(), spec.t_end.unwrap_or(drive.end()));
+        Ok(Scenario {
+            spec,
+            drive,
+            horizon,
+        })
+    }
+
+    /// A validated copy with `change` applied to its parts.
+    ///
+    /// ```
+    /// # use evsim::scenario::Scenario;
+    /// let long = Scenario::full_stop().with(|s| s.cycles = 4)?;
+    /// assert_eq!(long.horizon(), (0.0, 248.0));
+    /// assert!(Scenario::seed().with(|s| s.params.mass = -1.0).is_err());
+    /// # Ok::<(), evsim::Error>(())
+    /// ```
+    pub fn with(&self, change: impl FnOnce(&mut ScenarioSpec)) -> Result<Self> {
+        let mut spec = self.spec.clone();
+        change(&mut spec);
+        Scenario::new(spec)
+    }
+
+    /// The parts.
+    pub fn spec(&self) -> &ScenarioSpec {
+        &self.spec
+    }
+
+    /// The parts, to change and validate again.
+    pub fn into_spec(self) -> ScenarioSpec {
+        self.spec
+    }
+
+    /// The profile over the whole drive (repeated `cycles` times).
+    pub fn drive_profile(&self) -> &StickProfile {
+        &self.drive
+    }
+
+    /// Start and end of the horizon.
+    pub fn horizon(&self) -> (f64, f64) {
+        self.horizon
+    }
+
     /// The case study as printed: the default drive, battery voltage `seed`, cutoff `zero`.
     pub fn seed() -> Self {
-        Scenario {
-            name: "seed".into(),
-            description:
-                "the case study as printed: Eqs. (13)-(14), battery cut off only at theta = 0"
-                    .into(),
-            params: Params::default(),
-            variants: Variants::default(),
-            profile: StickProfile::seed(),
-            cycles: 1,
-            t_end: None,
-        }
+        Scenario::new(ScenarioSpec::seed()).expect("the built-in scenario is valid")
     }
 
     /// The fixed model: consistent battery voltage, battery cut off wherever θ ≤ 0.
     pub fn full_stop() -> Self {
-        Scenario {
+        Scenario::new(ScenarioSpec {
             name: "full-stop".into(),
             description:
                 "the fixes: consistent battery voltage, battery cut off wherever theta <= 0".into(),
@@ -137,8 +195,9 @@ impl Scenario {
                 battery_voltage: BatteryVoltage::Consistent,
                 cutoff: Cutoff::NonPositive,
             },
-            ..Scenario::seed()
-        }
+            ..ScenarioSpec::seed()
+        })
+        .expect("the built-in scenario is valid")
     }
 
     /// A built-in scenario by name.
@@ -233,7 +292,7 @@ impl Scenario {
                 format!("has {chars} characters, more than {MAX_NAME_CHARS}"),
             ));
         }
-        let scenario = Scenario {
+        Scenario::new(ScenarioSpec {
             name,
             description: sanitize(&file.description.unwrap_or_default()),
             params: file.parameters,
@@ -244,15 +303,30 @@ impl Scenario {
             profile,
             cycles,
             t_end: file.t_end,
-        };
-        scenario.validate()?;
-        Ok(scenario)
+        })
+    }
+}
+
+impl ScenarioSpec {
+    /// The parts of the case study as printed (see [`Scenario::seed`]).
+    pub fn seed() -> Self {
+        ScenarioSpec {
+            name: "seed".into(),
+            description:
+                "the case study as printed: Eqs. (13)-(14), battery cut off only at theta = 0"
+                    .into(),
+            params: Params::default(),
+            variants: Variants::default(),
+            profile: StickProfile::seed(),
+            cycles: 1,
+            t_end: None,
+        }
     }
 
     /// Check parameters, the repeated profile and the horizon.
-    pub fn validate(&self) -> Result<()> {
+    fn validate(&self) -> Result<()> {
         self.params.validate()?;
-        let profile = self.drive_profile()?;
+        let profile = self.profile.repeated(self.cycles)?;
         if let Some(t_end) = self.t_end {
             if !t_end.is_finite() {
                 return Err(Error::invalid(
@@ -294,17 +368,6 @@ impl Scenario {
             }
         }
         Ok(())
-    }
-
-    /// The profile over the whole drive (repeated `cycles` times).
-    pub fn drive_profile(&self) -> Result<StickProfile> {
-        self.profile.repeated(self.cycles)
-    }
-
-    /// Start and end of the horizon.
-    pub fn horizon(&self) -> Result<(f64, f64)> {
-        let p = self.drive_profile()?;
-        Ok((p.start(), self.t_end.unwrap_or(p.end())))
     }
 
     /// The scenario as TOML that [`Scenario::from_toml_str`] reads back to an equal scenario.

@@ -465,9 +465,7 @@ pub fn delta_study(
     let mut out = Vec::new();
     for &solver in solvers {
         for &delta in deltas {
-            let mut s = scenario.clone();
-            s.params.delta = delta;
-            s.validate()?;
+            let s = scenario.with(|s| s.params.delta = delta)?;
             let options = SimOptions {
                 solver,
                 rtol,

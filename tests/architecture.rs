@@ -148,8 +148,8 @@ fn stats_count_every_model_evaluation_on_every_backend() {
         for solver in SolverKind::available_kinds() {
             let options = SimOptions::new(solver, 1e-8);
             let backend = options.validate().unwrap();
-            let profile = scenario.drive_profile().unwrap();
-            let model = EvModel::new(scenario.params.clone(), scenario.variants, &profile).unwrap();
+            let profile = scenario.drive_profile();
+            let model = EvModel::new(scenario.params.clone(), scenario.variants, profile).unwrap();
             let counters: [Rc<Cell<u64>>; 3] = Default::default();
             let system = Counting {
                 model,

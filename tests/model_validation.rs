@@ -6,7 +6,7 @@ use evsim::model::{
     BatteryVoltage, Cutoff, EvModel, MOMENTUM, N_STATES, Params, StickProfile, Variants,
 };
 use evsim::ode::OdeSystem;
-use evsim::scenario::Scenario;
+use evsim::scenario::{Scenario, ScenarioSpec};
 use evsim::sim::{EventKind, SimOptions, Simulation, SolverKind, simulate};
 use nalgebra::{DMatrix, DVector};
 
@@ -27,11 +27,11 @@ fn run(scenario: &Scenario, solver: SolverKind, rtol: f64) -> Simulation {
 }
 
 fn constant_stick(theta: f64) -> Scenario {
-    Scenario {
+    Scenario::new(ScenarioSpec {
         name: format!("constant {theta}"),
         profile: StickProfile::new(&[(0.0, theta), (10.0, theta)]).unwrap(),
-        ..Scenario::seed()
-    }
+        ..ScenarioSpec::seed()
+    }).unwrap()
 }
 
 /// With a constant stick angle and the brakes off, Eqs. (13)–(14) are linear with constant
@@ -82,13 +82,13 @@ fn constant_stick_matches_the_matrix_exponential() {
 /// battery delivers equals the kinetic energy gained plus everything dissipated.
 #[test]
 fn energy_balance_holds_in_the_consistent_variant() {
-    let consistent = Scenario {
+    let consistent = Scenario::new(ScenarioSpec {
         variants: Variants {
             battery_voltage: BatteryVoltage::Consistent,
             cutoff: Cutoff::Zero,
         },
-        ..Scenario::seed()
-    };
+        ..ScenarioSpec::seed()
+    }).unwrap();
     for scenario in [consistent, Scenario::full_stop()] {
         for solver in solvers() {
             let o = run(&scenario, solver, 1e-10).last().unwrap().out;
@@ -304,10 +304,10 @@ fn repeated_profile_runs_the_drive_back_to_back() {
     let solver = solvers()[0];
     let one = run(&Scenario::full_stop(), solver, 1e-8);
     let three = run(
-        &Scenario {
+        &Scenario::new(ScenarioSpec {
             cycles: 3,
-            ..Scenario::full_stop()
-        },
+            ..Scenario::full_stop().into_spec()
+        }).unwrap(),
         solver,
         1e-8,
     );

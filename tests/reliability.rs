@@ -5,7 +5,7 @@ use evsim::model::{BatteryVoltage, Cutoff, EvModel, Params, StickProfile, Varian
 use evsim::ode::{CallbackResult, Integrator, OdeSystem, SolverError, StepOutcome, Tolerances};
 use evsim::report::{Summary, write_csv};
 use evsim::rk45::{Rk45, Rk45Config};
-use evsim::scenario::Scenario;
+use evsim::scenario::{Scenario, ScenarioSpec};
 use evsim::sim::{SampleKind, SimOptions, SolverKind, simulate};
 use proptest::prelude::*;
 
@@ -76,7 +76,7 @@ proptest! {
         params in params_strategy(),
         nonpositive in any::<bool>(),
     ) {
-        let scenario = Scenario {
+        let scenario = Scenario::new(ScenarioSpec {
             name: "random".into(),
             profile: StickProfile::new(&points).unwrap(),
             params,
@@ -84,8 +84,8 @@ proptest! {
                 battery_voltage: BatteryVoltage::Consistent,
                 cutoff: if nonpositive { Cutoff::NonPositive } else { Cutoff::Zero },
             },
-            ..Scenario::seed()
-        };
+            ..ScenarioSpec::seed()
+        }).unwrap();
         let options = SimOptions { solver: fast_solver(), rtol: 1e-10, ..SimOptions::default() };
         let sim = simulate(&scenario, &options).map_err(|e| TestCaseError::fail(e.to_string()))?;
         for s in &sim.samples {
@@ -116,8 +116,9 @@ proptest! {
         };
         *slot = bad;
         prop_assert!(params.validate().is_err());
-        let scenario = Scenario { params, ..Scenario::seed() };
-        prop_assert!(simulate(&scenario, &SimOptions::default()).is_err());
+        // A scenario with an invalid parameter cannot be made.
+        let made = Scenario::new(ScenarioSpec { params, ..ScenarioSpec::seed() });
+        prop_assert!(made.is_err());
 
         let mut pts = points.clone();
         match corrupt_profile {

@@ -81,20 +81,21 @@ fn scenario_file(name: &str) -> Option<PathBuf> {
 }
 
 fn load_scenario(a: &ScenarioArgs) -> Result<Scenario, Failure> {
-    let mut s = Scenario::load(&a.scenario)?;
-    if let Some(d) = a.delta {
-        s.params.delta = d;
-    }
-    if let Some(v) = a.battery_voltage {
-        s.variants.battery_voltage = v;
-    }
-    if let Some(c) = a.cutoff {
-        s.variants.cutoff = c;
-    }
-    if let Some(n) = a.cycles {
-        s.cycles = n;
-    }
-    s.validate()?;
+    let loaded = Scenario::load(&a.scenario)?;
+    let s = loaded.with(|s| {
+        if let Some(d) = a.delta {
+            s.params.delta = d;
+        }
+        if let Some(v) = a.battery_voltage {
+            s.variants.battery_voltage = v;
+        }
+        if let Some(c) = a.cutoff {
+            s.variants.cutoff = c;
+        }
+        if let Some(n) = a.cycles {
+            s.cycles = n;
+        }
+    })?;
     Ok(s)
 }
 
@@ -407,7 +408,6 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
     // All runs are held at once.
     let mut rows = 0.0;
     for s in &scenarios {
-        s.validate()?;
         rows += evsim::sim::estimated_rows(s, options.output_step)?;
     }
     evsim::sim::check_rows(rows, options.max_rows, || {
@@ -508,9 +508,7 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
     }
     // Every δ must make a valid scenario before any run.
     for &d in &a.deltas {
-        let mut s = scenario.clone();
-        s.params.delta = d;
-        s.validate()?;
+        scenario.with(|s| s.params.delta = d)?;
     }
     let outputs = prepare_outputs(&[("--plot", a.plot.as_deref())], &[&a.scenario.scenario])?;
     let solvers: Vec<SolverKind> = a.solvers.iter().map(|&s| s.into()).collect();

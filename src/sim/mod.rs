@@ -274,8 +274,8 @@ impl From<Error> for SimError {
 /// Events add one row each, at most [`SimOptions::max_events`]. `inf` when the grid alone
 /// cannot be counted.
 pub fn estimated_rows(scenario: &Scenario, output_step: f64) -> Result<f64> {
-    let profile = scenario.drive_profile()?;
-    let (t0, t_end) = scenario.horizon()?;
+    let (t0, t_end) = scenario.horizon();
+    let profile = scenario.drive_profile();
     let grid = ((t_end - t0) / output_step).floor() + 1.0;
     let mut segments = 0u64;
     let mut points = profile.points().peekable();
@@ -312,20 +312,23 @@ pub fn simulate(
     scenario: &Scenario,
     options: &SimOptions,
 ) -> std::result::Result<Simulation, SimError> {
-    scenario.validate()?;
     let backend = options.validate()?;
     let rows = estimated_rows(scenario, options.output_step)?;
     check_rows(rows, options.max_rows, || {
-        let (t0, t_end) = scenario.horizon().unwrap_or((0.0, 0.0));
+        let (t0, t_end) = scenario.horizon();
         format!(
             "a {} s horizon at an output step of {} s",
             Short(t_end - t0),
             Short(options.output_step)
         )
     })?;
-    let profile = scenario.drive_profile()?;
-    let (t0, t_end) = scenario.horizon()?;
-    let model = EvModel::with_horizon(scenario.params.clone(), scenario.variants, &profile, t_end)?;
+    let (t0, t_end) = scenario.horizon();
+    let model = EvModel::with_horizon(
+        scenario.params.clone(),
+        scenario.variants,
+        scenario.drive_profile(),
+        t_end,
+    )?;
     let y0 = model.initial_state();
     let mut trajectory = Trajectory::new(t0, options.output_step, rows as usize);
     let mut log = EventLog::default();

@@ -22,10 +22,10 @@ pub struct Driven {
 pub fn setup(
     scenario: &Scenario,
 ) -> (Counted<EvModel>, Vec<evsim::model::Segment>, [f64; N_STATES]) {
-    let profile = scenario.drive_profile().unwrap();
-    let (_, t_end) = scenario.horizon().unwrap();
+    let profile = scenario.drive_profile();
+    let (_, t_end) = scenario.horizon();
     let model =
-        EvModel::with_horizon(scenario.params.clone(), scenario.variants, &profile, t_end).unwrap();
+        EvModel::with_horizon(scenario.params.clone(), scenario.variants, profile, t_end).unwrap();
     let segments = model.segments().to_vec();
     let y0 = model.initial_state();
     (Counted::with_quadratures_as_states(model), segments, y0)
