@@ -2,6 +2,8 @@
 
 use nalgebra::DMatrixViewMut;
 
+use super::BandMatrixMut;
+
 /// Why a user callback (right-hand side, Jacobian, roots) could not be evaluated.
 ///
 /// A [`CallbackError::Recoverable`] failure asks the integrator to retry with a smaller step
@@ -48,6 +50,27 @@ pub trait OdeSystem {
         let _ = (t, y, fy, jac);
         Err(CallbackError::Fatal(
             "this problem has no analytic Jacobian".into(),
+        ))
+    }
+
+    /// Whether [`OdeSystem::band_jacobian`] is implemented.
+    fn has_band_jacobian(&self) -> bool {
+        false
+    }
+
+    /// The Jacobian ∂f/∂y at `(t, y)` into a band matrix (zeroed before the call), for
+    /// backends with a band linear solver. The band's widths are the ones the backend was
+    /// configured with; writing outside them panics. `fy` is `f(t, y)`.
+    fn band_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        jac: BandMatrixMut<'_>,
+    ) -> CallbackResult {
+        let _ = (t, y, fy, jac);
+        Err(CallbackError::Fatal(
+            "this problem has no analytic band Jacobian".into(),
         ))
     }
 
@@ -102,6 +125,18 @@ impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
         jac: DMatrixViewMut<'_, f64>,
     ) -> CallbackResult {
         (**self).jacobian(t, y, fy, jac)
+    }
+    fn has_band_jacobian(&self) -> bool {
+        (**self).has_band_jacobian()
+    }
+    fn band_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        jac: BandMatrixMut<'_>,
+    ) -> CallbackResult {
+        (**self).band_jacobian(t, y, fy, jac)
     }
     fn has_time_derivative(&self) -> bool {
         (**self).has_time_derivative()

@@ -24,7 +24,8 @@ impl AbsTol {
 /// Tolerances and step controls understood by every backend.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Tolerances {
-    /// Relative tolerance, in (0, 1).
+    /// Relative tolerance, in [0, 1). Zero makes the error control purely absolute; every
+    /// absolute tolerance must then be positive.
     pub rtol: f64,
     /// Absolute tolerance(s), ≥ 0 (strictly positive where a component can vanish).
     pub atol: AbsTol,
@@ -41,28 +42,30 @@ impl Tolerances {
 
     /// Check the tolerances against a problem of dimension `n`.
     pub fn validate(&self, n: usize) -> Result<(), SolverError> {
-        if !(self.rtol.is_finite() && self.rtol > 0.0 && self.rtol < 1.0) {
+        if !(self.rtol.is_finite() && self.rtol >= 0.0 && self.rtol < 1.0) {
             return Err(SolverError::invalid(
                 "rtol",
                 self.rtol,
-                "must be finite and lie in (0, 1)",
+                "must be finite and lie in [0, 1)",
             ));
         }
+        // With rtol = 0 a zero atol would make that component's error weight infinite.
+        let pure_absolute = self.rtol == 0.0;
+        let rule = if pure_absolute {
+            "must be finite and > 0 when rtol = 0"
+        } else {
+            "must be finite and >= 0"
+        };
+        let bad = |a: f64| !(a.is_finite() && (a > 0.0 || (a == 0.0 && !pure_absolute)));
         match &self.atol {
-            AbsTol::Scalar(a) if !(a.is_finite() && *a >= 0.0) => {
-                Err(SolverError::invalid("atol", a, "must be finite and >= 0"))
-            }
+            AbsTol::Scalar(a) if bad(*a) => Err(SolverError::invalid("atol", a, rule)),
             AbsTol::Vector(v) if v.len() != n => Err(SolverError::invalid(
                 "atol",
                 format!("{} components", v.len()),
                 format!("needs one per state ({n})"),
             )),
-            AbsTol::Vector(v) => match v.iter().position(|a| !(a.is_finite() && *a >= 0.0)) {
-                Some(i) => Err(SolverError::invalid(
-                    format!("atol[{i}]"),
-                    v[i],
-                    "must be finite and >= 0",
-                )),
+            AbsTol::Vector(v) => match v.iter().position(|a| bad(*a)) {
+                Some(i) => Err(SolverError::invalid(format!("atol[{i}]"), v[i], rule)),
                 None => Ok(()),
             },
             AbsTol::Scalar(_) => Ok(()),
