@@ -4,6 +4,10 @@
 //! `sundials-sys` generates the full bindings itself. This script only asks bindgen for the
 //! configuration (version, real and index types) so a wrong installation fails here, with one
 //! message that says what to install, instead of as a type error deep inside the wrapper.
+//!
+//! With `sundials-vendored`, sundials-sys builds the SUNDIALS 7.1.1 it vendors (double
+//! precision, 64-bit indices) and nothing is probed: the major version is 7. The wrapper
+//! asserts at compile time that the bindings agree with the version chosen here.
 
 use std::env;
 #[cfg(feature = "sundials")]
@@ -12,6 +16,7 @@ use std::path::{Path, PathBuf};
 #[cfg(feature = "sundials")]
 const INSTALL_HINT: &str = "install the Debian packages with `sudo apt-get install libsundials-dev libclang-dev` \
      (or run `make deps`), point SUNDIALS_INCLUDE_DIR at the headers, \
+     build the SUNDIALS 7.1.1 that sundials-sys vendors with `--features sundials-vendored` (needs cmake), \
      or build without the CVODE backend: `cargo build --no-default-features`";
 
 fn main() {
@@ -21,8 +26,12 @@ fn main() {
     if env::var_os("CARGO_FEATURE_SUNDIALS").is_none() {
         return;
     }
-    #[cfg(feature = "sundials")]
-    sundials::check();
+    if env::var_os("CARGO_FEATURE_SUNDIALS_VENDORED").is_some() {
+        println!("cargo::rustc-cfg=sundials_major=\"7\"");
+    } else {
+        #[cfg(feature = "sundials")]
+        sundials::check();
+    }
 }
 
 /// Print one clear message and stop the build.
@@ -113,14 +122,10 @@ _Static_assert(sizeof(sunindextype) == 8 && (sunindextype)-1 < 0,
                 "SUNDIALS is not configured for double precision; evsim needs sunrealtype = double",
             );
         }
-        match major {
-            6 => {}
-            7 => println!(
-                "cargo::warning=SUNDIALS 7 found; evsim is tested against SUNDIALS 6.4 (Debian bookworm)"
-            ),
-            other => fail(&format!(
-                "SUNDIALS {other} found; evsim supports SUNDIALS 6 (and 7); {INSTALL_HINT}"
-            )),
+        if !(6..=7).contains(&major) {
+            fail(&format!(
+                "SUNDIALS {major} found; evsim supports SUNDIALS 6 and 7; {INSTALL_HINT}"
+            ));
         }
         println!("cargo::rustc-cfg=sundials_major=\"{major}\"");
     }

@@ -10,6 +10,10 @@ use evsim::scenario::Scenario;
 use evsim::sim::{SimOptions, SolverKind, simulate};
 
 fn wrapper_cost(c: &mut Criterion) {
+    if !evsim_c_baseline::AVAILABLE {
+        eprintln!("wrapper-cost: no C baseline in this build (evsim on its vendored SUNDIALS)");
+        return;
+    }
     let scenario = Scenario::seed();
     let mut group = c.benchmark_group("wrapper-cost/seed");
     for rtol in [1e-4, 1e-6, 1e-8, 1e-10] {

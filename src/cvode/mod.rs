@@ -1,14 +1,21 @@
-//! A safe wrapper around SUNDIALS CVODE (serial vectors, dense linear algebra).
+//! A safe wrapper around SUNDIALS CVODE (the CVODES library: serial vectors; dense, band or
+//! diagonal linear solvers; Newton or fixed-point iteration), for SUNDIALS 6.4 and 7.1 alike.
 //!
-//! This module and its `raw` submodule are the only places in the crate with `unsafe` code.
+//! This module is the only place in the crate with `unsafe` code:
 //!
-//! - Every SUNDIALS object has an owner that frees it on every path (the private `raw` module).
-//! - User callbacks are the [`OdeSystem`]'s methods. They run inside `catch_unwind`: a panic
-//!   is stored, CVODE is told to stop (a negative return), and the panic resumes in the caller
-//!   after CVODE has returned, so no unwinding ever crosses C frames.
-//! - Every C return code goes through one checking helper that records the function, the flag
-//!   and its name, the time reached and CVODE's own message, which the error handler captures
-//!   instead of printing it to stderr.
+//! - `raw.rs` owns every SUNDIALS object and frees it on every path;
+//! - `callbacks.rs` holds the trampolines CVODE calls: the [`OdeSystem`]'s methods (and the
+//!   optional [`ErrorWeights`] and [`Projection`] traits) run inside `catch_unwind`, a panic is
+//!   stored, CVODE is told to stop, and the panic resumes in the caller after CVODE has
+//!   returned, so no unwinding ever crosses C frames;
+//! - `compat.rs` holds what differs between SUNDIALS 6 and 7: where CVODE's messages go
+//!   (never to stderr or stdout) and how a stop time is disarmed;
+//! - `stats.rs` reads every counter CVODE keeps into [`CvodeStats`].
+//!
+//! Every C return code goes through one checking helper. A failure caused by a user callback
+//! comes back as [`SolverError::Callback`], the same variant RK45 gives, with CVODE's flag name
+//! appended to the callback's message; any other failure as [`SolverError::Backend`] with the
+//! function, the flag, its name, the time reached and CVODE's own message.
 //!
 //! ```
 //! use evsim::cvode::{Cvode, CvodeConfig};
@@ -34,53 +41,35 @@
 //! # Ok::<(), evsim::ode::SolverError>(())
 //! ```
 
+mod callbacks;
+mod compat;
+mod config;
 mod raw;
+mod stats;
 
-// SUNDIALS 7 replaced `CVodeSetErrHandlerFn` by `SUNContext_PushErrHandler` and changed the
-// communicator type; `build.rs` emits `sundials_major` so that port has a place to go. Until
-// it exists, say so at compile time rather than fail on a missing symbol.
-#[cfg(sundials_major = "7")]
-compile_error!(
-    "evsim's CVODE wrapper supports SUNDIALS 6 (Debian's 6.4); SUNDIALS 7's error-handler API is not wrapped yet"
-);
-
-use std::any::Any;
 use std::cell::UnsafeCell;
-use std::ffi::{CStr, c_void};
-use std::os::raw::{c_char, c_int, c_long};
-use std::panic::{AssertUnwindSafe, catch_unwind, resume_unwind};
-use std::ptr::NonNull;
+use std::ffi::c_void;
+use std::os::raw::{c_int, c_long};
+use std::panic::resume_unwind;
 
-use nalgebra::DMatrixViewMut;
 use sundials_sys as sys;
 
-pub use crate::ode::Direction as RootDirection;
-use crate::ode::{
-    AbsTol, BackendFailure, CallbackError, CallbackResult, Integrator, OdeSystem, SolverError, Stats,
-    StepControl, StepOutcome, Tolerances,
-};
 use crate::ode::events::Event;
-use raw::{Context, CvodeMem, DenseMatrix, LinearSolver, NVector};
+use crate::ode::{
+    AbsTol, BackendFailure, CallbackError, Integrator, OdeSystem, SolverError, Stats, StepOutcome,
+};
+use callbacks::{CallbackData, DataBox};
+use compat::{MAX_WARNINGS, Messages};
+use raw::{Context, CvodeMem, LinearSolver, Matrix, NVector, NonlinearSolver};
 
-/// Linear multistep method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum Method {
-    /// Backward differentiation formulas, orders 1–5: for stiff problems.
-    #[default]
-    Bdf,
-    /// Adams–Moulton, orders 1–12: for non-stiff problems.
-    Adams,
-}
-
-/// Where the Newton iteration's Jacobian comes from.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum JacobianSource {
-    /// The problem's [`OdeSystem::jacobian`].
-    #[default]
-    Analytic,
-    /// CVODE's internal difference quotients.
-    DifferenceQuotient,
-}
+pub use crate::ode::Direction as RootDirection;
+pub use callbacks::{ErrorWeights, Projection};
+pub use compat::SUNDIALS_VERSION;
+pub use config::{
+    Constraint, CvodeConfig, IterationLimits, JacobianSource, LinearSolverKind, Method,
+    NonlinearSolverKind, ProjectionOptions,
+};
+pub use stats::{CvodeStats, LinearSolverStats, Workspace};
 
 /// CVODE's stepping mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -96,113 +85,17 @@ pub enum Task {
 pub enum Outcome {
     /// The output time was reached (`Normal`) or one step taken (`OneStep`).
     Reached,
-    /// The stop time was reached exactly.
+    /// The stop time was reached exactly (also when it is the output time itself).
     StopTime,
     /// One or more root functions crossed zero; the time returned is the root. Each crossing
     /// is the same [`Event`] the driver's event locator reports.
     Roots(Vec<Event>),
 }
 
-/// Options for [`Cvode::new`]. `Default` is BDF, the analytic Jacobian when the problem has
-/// one, rtol 1e-6 / atol 1e-9, CVODE's step defaults, no stop time, no root finding.
-#[derive(Debug, Clone, PartialEq, Default)]
-pub struct CvodeConfig {
-    /// BDF or Adams.
-    pub method: Method,
-    /// Relative and absolute tolerances.
-    pub tolerances: Tolerances,
-    /// Analytic Jacobian (if the problem has one) or difference quotients.
-    pub jacobian: JacobianSource,
-    /// Step-size limits and the step budget per call.
-    pub step: StepControl,
-    /// Highest method order (BDF ≤ 5, Adams ≤ 12).
-    pub max_order: Option<u32>,
-    /// Never step past this time.
-    pub stop_time: Option<f64>,
-    /// CVODE's own root finding over the problem's root functions.
-    pub native_roots: bool,
-    /// Direction filter per root function (with `native_roots`); `None` takes both.
-    pub root_directions: Option<Vec<RootDirection>>,
-}
-
-/// What the trampolines reach through CVODE's `user_data` pointer.
-struct CallbackData<P> {
-    problem: P,
-    n: usize,
-    nroots: usize,
-    /// A panic caught inside a callback, resumed once CVODE has returned.
-    panic: Option<Box<dyn Any + Send>>,
-    /// The latest failure a callback reported, with the time of the evaluation.
-    callback_error: Option<(&'static str, f64, CallbackError)>,
-    /// CVODE's latest error message (from the error handler).
-    message: String,
-    /// CVODE's warnings (from the error handler), the first few of them.
-    warnings: Vec<String>,
-}
-
-const MAX_WARNINGS: usize = 32;
-
-impl<P: OdeSystem> CallbackData<P> {
-    /// Run a user callback, catching panics and mapping its result to CVODE's convention
-    /// (0 success, > 0 recoverable, < 0 fatal).
-    fn call(
-        &mut self,
-        what: &'static str,
-        t: f64,
-        f: impl FnOnce(&mut P) -> CallbackResult,
-    ) -> c_int {
-        if self.panic.is_some() {
-            return -1;
-        }
-        match catch_unwind(AssertUnwindSafe(|| f(&mut self.problem))) {
-            Ok(Ok(())) => 0,
-            Ok(Err(err)) => {
-                let code = match err {
-                    CallbackError::Recoverable(_) => 1,
-                    CallbackError::Fatal(_) => -1,
-                };
-                self.callback_error = Some((what, t, err));
-                code
-            }
-            Err(payload) => {
-                self.panic = Some(payload);
-                -1
-            }
-        }
-    }
-}
-
-/// Owns the callback data behind a stable heap address that CVODE holds as `user_data`.
-/// All access goes through the raw pointer, so CVODE's copy and ours never conflict.
-struct DataBox<P>(NonNull<CallbackData<P>>);
-
-impl<P> DataBox<P> {
-    fn new(data: CallbackData<P>) -> Self {
-        DataBox(NonNull::from(Box::leak(Box::new(data))))
-    }
-    fn ptr(&self) -> *mut c_void {
-        self.0.as_ptr().cast()
-    }
-    fn get(&self) -> &CallbackData<P> {
-        // SAFETY: the pointer came from Box::leak and is freed only in Drop; no C call is in
-        // progress while Rust holds this borrow (C runs only inside `&mut self` methods).
-        unsafe { self.0.as_ref() }
-    }
-    fn get_mut(&mut self) -> &mut CallbackData<P> {
-        // SAFETY: as in `get`, with exclusive access through `&mut self`.
-        unsafe { self.0.as_mut() }
-    }
-}
-
-impl<P> Drop for DataBox<P> {
-    fn drop(&mut self) {
-        // SAFETY: allocated by Box::leak in `new`, freed once; the CVODE memory that points at
-        // it has been freed before (field order in `Cvode`).
-        drop(unsafe { Box::from_raw(self.0.as_ptr()) });
-    }
-}
-
 /// The CVODE integrator over a problem `P`.
+///
+/// Integration runs forward in time. [`Integrator::stats`] maps CVODE's counters into the
+/// shared [`Stats`]; [`Cvode::cvode_stats`] has all of them.
 ///
 /// ```
 /// # use evsim::cvode::{Cvode, CvodeConfig};
@@ -225,24 +118,37 @@ impl<P> Drop for DataBox<P> {
 /// ```
 pub struct Cvode<P: OdeSystem> {
     // Fields drop top to bottom, and the order is the teardown order SUNDIALS needs: the
-    // CVODE memory refers to the linear solver, the matrix and the callback data, the linear
-    // solver to the matrix, and every object to the context, which goes last.
+    // CVODE memory refers to the solvers, the matrix, the vectors and the callback data, the
+    // solvers to the matrix, every object to the context, and the context to the message
+    // channels (its error handler and logger write there).
     mem: CvodeMem,
-    _linear_solver: LinearSolver,
-    _matrix: DenseMatrix,
+    _nonlinear_solver: Option<NonlinearSolver>,
+    _linear_solver: Option<LinearSolver>,
+    _matrix: Option<Matrix>,
     y: NVector,
     /// Output vector of `CVodeGetDky`, written through `&self` (see `dense`).
     scratch: UnsafeCell<NVector>,
+    ctx: Context,
+    messages: Messages,
+    data: DataBox<P>,
     /// f(t, y) at the current point once [`Integrator::derivative`] evaluated it.
     f_now: Vec<f64>,
     f_now_valid: bool,
     /// Right-hand-side evaluations made outside CVODE (by `derivative`).
     extra_rhs_evals: u64,
-    ctx: Context,
-    data: DataBox<P>,
+    /// CVODE's warnings so far (at most [`MAX_WARNINGS`]).
+    warnings: Vec<String>,
+    method: Method,
+    nonlinear_solver: NonlinearSolverKind,
+    linear_solver: LinearSolverKind,
+    projection: bool,
     t: f64,
     t_start: f64,
+    /// The stop time not yet reached.
     tstop: Option<f64>,
+    /// Whether CVODE itself has a stop time armed (it may outlive `tstop` on SUNDIALS 6.4,
+    /// where reaching it as the output time does not disarm it).
+    tstop_in_cvode: bool,
 }
 
 impl<P: OdeSystem> Cvode<P> {
@@ -256,62 +162,59 @@ impl<P: OdeSystem> Cvode<P> {
                 "the problem has no states",
             ));
         }
-        if y0.len() != n {
-            return Err(SolverError::invalid(
-                "y0",
-                format!("{} values", y0.len()),
-                format!("needs {n}"),
-            ));
-        }
-        if !t0.is_finite() {
-            return Err(SolverError::invalid("t0", t0, "must be finite"));
-        }
-        if let Some(i) = y0.iter().position(|v| !v.is_finite()) {
-            return Err(SolverError::invalid(
-                format!("y0[{i}]"),
-                y0[i],
-                "must be finite",
-            ));
-        }
-        config.tolerances.validate(n)?;
-        config.step.validate()?;
-        let (lmm, order_limit) = match config.method {
-            Method::Bdf => (sys::CV_BDF, 5),
-            Method::Adams => (sys::CV_ADAMS, 12),
-        };
-        if let Some(q) = config.max_order
-            && !(1..=order_limit).contains(&q)
-        {
-            return Err(SolverError::invalid(
-                "max_order",
-                q,
-                format!("must lie in 1..={order_limit}"),
-            ));
-        }
-        let use_analytic = config.jacobian == JacobianSource::Analytic && problem.has_jacobian();
+        check_state(n, t0, y0)?;
         let nroots = if config.native_roots {
             problem.num_roots()
         } else {
             0
         };
-        if let Some(dirs) = &config.root_directions
-            && config.native_roots
-            && dirs.len() != nroots
-        {
-            return Err(SolverError::invalid(
-                "root_directions",
-                format!("{} entries", dirs.len()),
-                format!("needs one per root function ({nroots})"),
-            ));
-        }
+        config.validate(n, nroots)?;
+        let newton = config.nonlinear_solver == NonlinearSolverKind::Newton;
+        let analytic = config.jacobian == JacobianSource::Analytic;
+        let jacobian: Option<JacFn> = match config.linear_solver {
+            LinearSolverKind::Dense if newton && analytic && problem.has_jacobian() => {
+                Some(callbacks::dense_jacobian::<P>)
+            }
+            LinearSolverKind::Band { .. } if newton && analytic && problem.has_band_jacobian() => {
+                Some(callbacks::band_jacobian::<P>)
+            }
+            _ => None,
+        };
+        let lmm = match config.method {
+            Method::Bdf => sys::CV_BDF,
+            Method::Adams => sys::CV_ADAMS,
+        };
 
         // Objects are created in dependency order; each is owned at once, so any `?` below
         // frees everything created so far.
+        let mut messages = Messages::new();
         let ctx = Context::new()?;
+        messages.attach_to_context(&ctx)?;
         let y = NVector::from_slice(y0, &ctx)?;
         let scratch = NVector::new(n, &ctx)?;
-        let matrix = DenseMatrix::new(n, &ctx)?;
-        let linear_solver = LinearSolver::dense(&y, &matrix, &ctx)?;
+        let (matrix, linear_solver) = match (newton, config.linear_solver) {
+            (true, LinearSolverKind::Dense) => {
+                let a = Matrix::dense(n, &ctx)?;
+                let ls = LinearSolver::dense(&y, &a, &ctx)?;
+                (Some(a), Some(ls))
+            }
+            (true, LinearSolverKind::Band { upper, lower }) => {
+                let a = Matrix::band(n, upper, lower, &ctx)?;
+                let ls = LinearSolver::band(&y, &a, &ctx)?;
+                (Some(a), Some(ls))
+            }
+            _ => (None, None),
+        };
+        let nonlinear_solver = match config.nonlinear_solver {
+            NonlinearSolverKind::FixedPoint {
+                acceleration_vectors,
+            } => Some(NonlinearSolver::fixed_point(
+                &y,
+                acceleration_vectors,
+                &ctx,
+            )?),
+            NonlinearSolverKind::Newton => None,
+        };
         let mem = CvodeMem::new(lmm, &ctx)?;
         let data = DataBox::new(CallbackData {
             problem,
@@ -319,94 +222,183 @@ impl<P: OdeSystem> Cvode<P> {
             nroots,
             panic: None,
             callback_error: None,
-            message: String::new(),
-            warnings: Vec::new(),
         });
         let mut solver = Cvode {
             mem,
+            _nonlinear_solver: nonlinear_solver,
             _linear_solver: linear_solver,
             _matrix: matrix,
             y,
             scratch: UnsafeCell::new(scratch),
+            ctx,
+            messages,
+            data,
             f_now: vec![0.0; n],
             f_now_valid: false,
             extra_rhs_evals: 0,
-            ctx,
-            data,
+            warnings: Vec::new(),
+            method: config.method,
+            nonlinear_solver: config.nonlinear_solver,
+            linear_solver: config.linear_solver,
+            projection: false,
             t: t0,
             t_start: t0,
             tstop: None,
+            tstop_in_cvode: false,
         };
-        let m = solver.mem.as_raw();
-        let ud = solver.data.ptr();
-        // SAFETY: valid CVODE memory; the handler is instantiated for this `P` and `ud` outlives the memory (field order).
-        solver.check("CVodeSetErrHandlerFn", unsafe {
-            sys::CVodeSetErrHandlerFn(m, Some(error_handler::<P>), ud)
-        })?;
-        // SAFETY: valid memory, the RHS trampoline for this `P`, and `y`, a live serial vector of length n.
-        solver.check("CVodeInit", unsafe {
-            sys::CVodeInit(m, Some(rhs_trampoline::<P>), t0, solver.y.as_raw())
+        solver.configure(config, t0, jacobian)?;
+        Ok(solver)
+    }
+
+    /// Every CVODE call of [`Cvode::new`] after the objects exist.
+    fn configure(
+        &mut self,
+        config: &CvodeConfig,
+        t0: f64,
+        jacobian: Option<JacFn>,
+    ) -> Result<(), SolverError> {
+        let m = self.mem.as_raw();
+        let ud = self.data.ptr();
+        let flag = self.messages.attach_to_memory(&self.mem);
+        self.check("CVodeSetErrHandlerFn", flag)?;
+        // SAFETY: valid memory, the RHS trampoline for this `P`, and `y`, a live serial vector
+        // of length n, which CVodeInit copies.
+        self.check("CVodeInit", unsafe {
+            sys::CVodeInit(m, Some(callbacks::rhs::<P>), t0, self.y.as_raw())
         })?;
         // SAFETY: valid memory; `ud` stays valid until the memory is freed (field order).
-        solver.check("CVodeSetUserData", unsafe { sys::CVodeSetUserData(m, ud) })?;
+        self.check("CVodeSetUserData", unsafe { sys::CVodeSetUserData(m, ud) })?;
+        let rtol = config.tolerances.rtol;
         match &config.tolerances.atol {
             AbsTol::Scalar(a) => {
                 // SAFETY: valid memory; plain values.
-                solver.check("CVodeSStolerances", unsafe {
-                    sys::CVodeSStolerances(m, config.tolerances.rtol, *a)
+                self.check("CVodeSStolerances", unsafe {
+                    sys::CVodeSStolerances(m, rtol, *a)
                 })?;
             }
             AbsTol::Vector(v) => {
                 // CVODE copies the vector, so it can be dropped right after the call.
-                let abstol = NVector::from_slice(v, &solver.ctx)?;
+                let abstol = NVector::from_slice(v, &self.ctx)?;
                 // SAFETY: valid memory and a live vector of length n, which CVODE copies.
-                solver.check("CVodeSVtolerances", unsafe {
-                    sys::CVodeSVtolerances(m, config.tolerances.rtol, abstol.as_raw())
+                self.check("CVodeSVtolerances", unsafe {
+                    sys::CVodeSVtolerances(m, rtol, abstol.as_raw())
                 })?;
             }
         }
-        // SAFETY: valid memory, solver and matrix, all owned by `solver` and freed after the memory.
-        solver.check("CVodeSetLinearSolver", unsafe {
-            sys::CVodeSetLinearSolver(m, solver._linear_solver.as_raw(), solver._matrix.as_raw())
-        })?;
-        if use_analytic {
-            // SAFETY: valid memory; the Jacobian trampoline is instantiated for this `P`.
-            solver.check("CVodeSetJacFn", unsafe {
-                sys::CVodeSetJacFn(m, Some(jac_trampoline::<P>))
+        if let Some(nls) = &self._nonlinear_solver {
+            // SAFETY: valid memory and solver; the solver outlives the memory (field order).
+            let flag = unsafe { sys::CVodeSetNonlinearSolver(m, nls.as_raw()) };
+            self.check("CVodeSetNonlinearSolver", flag)?;
+        }
+        if let (Some(ls), Some(a)) = (&self._linear_solver, &self._matrix) {
+            // SAFETY: valid memory, solver and matrix, all owned by `self` and freed after the
+            // memory.
+            let flag = unsafe { sys::CVodeSetLinearSolver(m, ls.as_raw(), a.as_raw()) };
+            self.check("CVodeSetLinearSolver", flag)?;
+            if let Some(jac) = jacobian {
+                // SAFETY: valid memory; the trampoline matches the attached matrix's kind and
+                // is instantiated for this `P`.
+                self.check("CVodeSetJacFn", unsafe { sys::CVodeSetJacFn(m, Some(jac)) })?;
+            }
+        } else if self.nonlinear_solver == NonlinearSolverKind::Newton
+            && self.linear_solver == LinearSolverKind::Diagonal
+        {
+            // SAFETY: valid memory; CVDiag allocates its own memory, which CVodeFree frees.
+            self.check("CVDiag", unsafe { raw::CVDiag(m) })?;
+        }
+        self.set_options(config)?;
+        if let Some(constraints) = &config.constraints {
+            let codes: Vec<f64> = constraints.iter().map(|c| c.code()).collect();
+            let v = NVector::from_slice(&codes, &self.ctx)?;
+            // SAFETY: valid memory and a live vector of length n, which CVODE copies.
+            self.check("CVodeSetConstraints", unsafe {
+                sys::CVodeSetConstraints(m, v.as_raw())
             })?;
         }
-        if let Some(steps) = config.step.max_steps {
+        let nroots = self.data.get().nroots;
+        if nroots > 0 {
+            self.init_roots(nroots, config.root_directions.as_deref())?;
+        }
+        if let Some(tstop) = config.stop_time {
+            self.set_stop_time(tstop)?;
+        }
+        Ok(())
+    }
+
+    /// The plain-value options: step control, order, iteration limits.
+    fn set_options(&mut self, config: &CvodeConfig) -> Result<(), SolverError> {
+        let m = self.mem.as_raw();
+        let int = |v: u32| c_int::try_from(v).unwrap_or(c_int::MAX);
+        type Setter = unsafe extern "C" fn(*mut c_void, c_int) -> c_int;
+        type RealSetter = unsafe extern "C" fn(*mut c_void, f64) -> c_int;
+        let step = &config.step;
+        let limits = &config.limits;
+        let ints: [(&'static str, Setter, Option<c_int>); 5] = [
+            (
+                "CVodeSetMaxOrd",
+                sys::CVodeSetMaxOrd,
+                config.max_order.map(int),
+            ),
+            (
+                "CVodeSetMaxNonlinIters",
+                sys::CVodeSetMaxNonlinIters,
+                limits.max_nonlinear_iters.map(int),
+            ),
+            (
+                "CVodeSetMaxConvFails",
+                sys::CVodeSetMaxConvFails,
+                limits.max_convergence_failures.map(int),
+            ),
+            (
+                "CVodeSetMaxErrTestFails",
+                sys::CVodeSetMaxErrTestFails,
+                limits.max_error_test_failures.map(int),
+            ),
+            // CVODE takes 0 for "the default" and a negative value for "never".
+            (
+                "CVodeSetMaxHnilWarns",
+                sys::CVodeSetMaxHnilWarns,
+                limits
+                    .max_hnil_warnings
+                    .map(|v| if v == 0 { -1 } else { int(v) }),
+            ),
+        ];
+        for (name, setter, value) in ints {
+            if let Some(v) = value {
+                // SAFETY: valid memory; a plain value.
+                self.check(name, unsafe { setter(m, v) })?;
+            }
+        }
+        let reals: [(&'static str, RealSetter, Option<f64>); 4] = [
+            ("CVodeSetInitStep", sys::CVodeSetInitStep, step.initial_step),
+            ("CVodeSetMinStep", sys::CVodeSetMinStep, step.min_step),
+            ("CVodeSetMaxStep", sys::CVodeSetMaxStep, step.max_step),
+            (
+                "CVodeSetNonlinConvCoef",
+                sys::CVodeSetNonlinConvCoef,
+                limits.nonlinear_convergence_coefficient,
+            ),
+        ];
+        for (name, setter, value) in reals {
+            if let Some(v) = value {
+                // SAFETY: valid memory; a plain value.
+                self.check(name, unsafe { setter(m, v) })?;
+            }
+        }
+        if let Some(steps) = step.max_steps {
             let steps = c_long::try_from(steps).unwrap_or(c_long::MAX);
             // SAFETY: valid memory; a plain value.
-            solver.check("CVodeSetMaxNumSteps", unsafe {
+            self.check("CVodeSetMaxNumSteps", unsafe {
                 sys::CVodeSetMaxNumSteps(m, steps)
             })?;
         }
-        if let Some(h) = config.step.initial_step {
+        if config.stability_limit_detection {
             // SAFETY: valid memory; a plain value.
-            solver.check("CVodeSetInitStep", unsafe { sys::CVodeSetInitStep(m, h) })?;
-        }
-        if let Some(h) = config.step.min_step {
-            // SAFETY: valid memory; a plain value.
-            solver.check("CVodeSetMinStep", unsafe { sys::CVodeSetMinStep(m, h) })?;
-        }
-        if let Some(h) = config.step.max_step {
-            // SAFETY: valid memory; a plain value.
-            solver.check("CVodeSetMaxStep", unsafe { sys::CVodeSetMaxStep(m, h) })?;
-        }
-        if let Some(q) = config.max_order {
-            // SAFETY: valid memory; a plain value.
-            solver.check("CVodeSetMaxOrd", unsafe {
-                sys::CVodeSetMaxOrd(m, q as c_int)
+            self.check("CVodeSetStabLimDet", unsafe {
+                sys::CVodeSetStabLimDet(m, 1)
             })?;
         }
-        if nroots > 0 {
-            solver.init_roots(nroots, config.root_directions.as_deref())?;
-        }
-        if let Some(tstop) = config.stop_time {
-            solver.set_stop_time(tstop)?;
-        }
-        Ok(solver)
+        Ok(())
     }
 
     /// (Re)initialise CVODE's root finding with the problem's current root functions, e.g.
@@ -416,14 +408,12 @@ impl<P: OdeSystem> Cvode<P> {
         nroots: usize,
         directions: Option<&[RootDirection]>,
     ) -> Result<(), SolverError> {
-        if nroots > self.data.get().problem.num_roots() {
+        let available = self.data.get().problem.num_roots();
+        if nroots > available {
             return Err(SolverError::invalid(
                 "nroots",
                 nroots,
-                format!(
-                    "the problem has {} root functions",
-                    self.data.get().problem.num_roots()
-                ),
+                format!("the problem has {available} root functions"),
             ));
         }
         if let Some(d) = directions
@@ -437,7 +427,7 @@ impl<P: OdeSystem> Cvode<P> {
         }
         let m = self.mem.as_raw();
         let g = if nroots > 0 {
-            Some(root_trampoline::<P> as RootFn)
+            Some(callbacks::roots::<P> as RootFn)
         } else {
             None
         };
@@ -466,6 +456,9 @@ impl<P: OdeSystem> Cvode<P> {
 
     /// Advance: to `tout` (`Task::Normal`) or by one internal step (`Task::OneStep`).
     /// `y_out` receives the solution at the returned time.
+    ///
+    /// On failure, [`Integrator::t`] and [`Integrator::y`] are where CVODE stopped (the last
+    /// successful step), as C's `CVode` hands them back.
     pub fn solve(
         &mut self,
         tout: f64,
@@ -480,9 +473,9 @@ impl<P: OdeSystem> Cvode<P> {
                 format!("needs {n}"),
             ));
         }
-        let result = self.solve_in_place(tout, task)?;
+        let result = self.solve_in_place(tout, task);
         y_out.copy_from_slice(self.y.as_slice());
-        Ok(result)
+        result
     }
 
     /// [`Cvode::solve`] leaving the solution in [`Integrator::y`].
@@ -490,16 +483,20 @@ impl<P: OdeSystem> Cvode<P> {
         if !tout.is_finite() {
             return Err(SolverError::invalid("tout", tout, "must be finite"));
         }
+        // A stop time at (or, after a restart, behind) the current time is reached at once;
+        // CVODE would reject it before its first step.
+        if let Some(ts) = self.tstop
+            && self.t >= ts
+        {
+            self.disarm_stop_time()?;
+            return Ok((self.t, Outcome::StopTime));
+        }
         let itask = match task {
             Task::Normal => sys::CV_NORMAL,
             Task::OneStep => sys::CV_ONE_STEP,
         };
         let mut tret = self.t;
-        {
-            let data = self.data.get_mut();
-            data.callback_error = None;
-            data.message.clear();
-        }
+        self.data.get_mut().callback_error = None;
         // SAFETY: valid memory and output vector; user callbacks run inside and catch their
         // own panics (the trampolines), so no unwinding crosses this call.
         let flag =
@@ -507,18 +504,37 @@ impl<P: OdeSystem> Cvode<P> {
         if let Some(payload) = self.data.get_mut().panic.take() {
             resume_unwind(payload);
         }
-        let flag = self.check("CVode", flag)?;
+        // On failure CVODE returns tn and the solution there: keep both readable.
         self.t = tret;
         self.f_now_valid = false;
+        let flag = self.check("CVode", flag)?;
         let outcome = match flag {
             sys::CV_TSTOP_RETURN => {
                 self.tstop = None;
+                self.tstop_in_cvode = false;
                 Outcome::StopTime
             }
             sys::CV_ROOT_RETURN => Outcome::Roots(self.root_info(tret)?),
+            // SUNDIALS 6.4 returns CV_SUCCESS, and keeps the stop time armed, when the output
+            // time is the stop time; SUNDIALS 7 returns CV_TSTOP_RETURN.
+            _ if self.tstop == Some(tret) => {
+                self.disarm_stop_time()?;
+                Outcome::StopTime
+            }
             _ => Outcome::Reached,
         };
         Ok((tret, outcome))
+    }
+
+    /// Forget the stop time, in CVODE too.
+    fn disarm_stop_time(&mut self) -> Result<(), SolverError> {
+        self.tstop = None;
+        if self.tstop_in_cvode {
+            let flag = compat::clear_stop_time(&self.mem);
+            self.check("CVodeClearStopTime", flag)?;
+            self.tstop_in_cvode = false;
+        }
+        Ok(())
     }
 
     fn root_info(&mut self, t: f64) -> Result<Vec<Event>, SolverError> {
@@ -544,167 +560,194 @@ impl<P: OdeSystem> Cvode<P> {
             .collect())
     }
 
-    /// CVODE's warnings so far (at most the first few), which it would otherwise print.
+    /// CVODE's warnings so far (at most the first 32), which it would otherwise print.
     pub fn warnings(&self) -> &[String] {
-        &self.data.get().warnings
+        &self.warnings
+    }
+
+    /// Every counter CVODE keeps, since the last (re)initialisation.
+    pub fn cvode_stats(&self) -> CvodeStats {
+        CvodeStats::read(
+            &self.mem,
+            self.nonlinear_solver,
+            self.linear_solver,
+            self.projection,
+        )
+    }
+
+    /// CVODE's internal time `tn`: the end of the last internal step, which in `Normal` mode
+    /// (and after a root) can lie beyond the time returned.
+    pub fn internal_time(&self) -> f64 {
+        let mut tcur = self.t;
+        // SAFETY: valid memory; the getter only reads it.
+        unsafe { sys::CVodeGetCurrentTime(self.mem.as_raw(), &mut tcur) };
+        tcur
     }
 
     /// The raw CVODE memory, for options this wrapper does not cover.
     ///
     /// # Safety
     /// The pointer is valid while `self` lives. The caller must not free it, must not change
-    /// the user data, error handler or callbacks, and must not call `CVode` through it.
+    /// the user data, error handler, linear or nonlinear solver or callbacks, and must not
+    /// call `CVode` through it.
     pub unsafe fn as_raw(&self) -> *mut c_void {
         self.mem.as_raw()
     }
 
-    /// Turn a C return flag into an error, with the function, the flag's name, the time
-    /// reached and the messages captured from CVODE and from the callbacks.
+    /// Drain CVODE's messages, then turn a C return flag into an error.
+    ///
+    /// The failure is a callback's ([`SolverError::Callback`], CVODE's flag appended to the
+    /// callback's message) when CVODE says so by its flag, or when the latest callback failure
+    /// happened at or beyond the time CVODE stopped at: the step it could not complete is the
+    /// one the callback refused (a recoverable failure CVODE cannot step around ends in
+    /// `CV_TOO_MUCH_WORK` or `CV_CONV_FAILURE`, a failing error-weight function in
+    /// `CV_ILL_INPUT`). Otherwise it is CVODE's own ([`SolverError::Backend`]).
     fn check(&mut self, function: &'static str, flag: c_int) -> Result<c_int, SolverError> {
+        let inbox = self.messages.take();
+        let room = MAX_WARNINGS.saturating_sub(self.warnings.len());
+        self.warnings.extend(inbox.warnings.into_iter().take(room));
         if flag >= 0 {
             return Ok(flag);
         }
-        let mut t = f64::NAN;
-        // SAFETY: valid memory; CVodeGetCurrentTime only reads it.
-        unsafe { sys::CVodeGetCurrentTime(self.mem.as_raw(), &mut t) };
-        let data = self.data.get_mut();
-        let mut message = std::mem::take(&mut data.message);
-        if let Some((what, tc, err)) = data.callback_error.take() {
+        let t = self.internal_time();
+        let flag_name = raw::flag_name(flag);
+        let mut message = inbox.message;
+        if let Some((what, tc, source)) = self.data.get_mut().callback_error.take() {
+            let by_flag = CALLBACK_FLAGS.contains(&flag);
+            if by_flag || tc.is_nan() || tc >= t {
+                let tag = |m: String| format!("{m} ({function} returned {flag_name})");
+                return Err(SolverError::Callback {
+                    what,
+                    t: if tc.is_nan() { t } else { tc },
+                    source: match source {
+                        CallbackError::Recoverable(m) => CallbackError::Recoverable(tag(m)),
+                        CallbackError::Fatal(m) => CallbackError::Fatal(tag(m)),
+                    },
+                });
+            }
+            // An earlier failure CVODE recovered from: worth knowing, not the cause.
             if !message.is_empty() {
                 message.push_str("; ");
             }
-            message.push_str(&format!("{what} at t = {tc}: {err}"));
+            message.push_str(&format!("earlier, {what} at t = {tc}: {source}"));
         }
         Err(SolverError::Backend(BackendFailure {
             backend: "cvode",
             function,
             flag,
-            flag_name: raw::flag_name(flag),
+            flag_name,
             t,
             message,
         }))
     }
 }
 
-type RootFn = unsafe extern "C" fn(f64, sys::N_Vector, *mut f64, *mut c_void) -> c_int;
-
-/// `CVRhsFn` for problem `P`.
-unsafe extern "C" fn rhs_trampoline<P: OdeSystem>(
-    t: f64,
-    y: sys::N_Vector,
-    ydot: sys::N_Vector,
-    user_data: *mut c_void,
-) -> c_int {
-    // SAFETY: `user_data` is the CallbackData<P> this solver registered; CVODE calls back only
-    // from inside `CVode`, while no Rust borrow of the data is alive. `y` and `ydot` are
-    // distinct serial vectors of length n.
-    let data = unsafe { &mut *user_data.cast::<CallbackData<P>>() };
-    let n = data.n;
-    // SAFETY: CVODE passes serial vectors of length n (the problem's dimension), valid for the
-    // duration of this call.
-    let (y, ydot) = unsafe {
-        (
-            std::slice::from_raw_parts(sys::N_VGetArrayPointer(y), n),
-            std::slice::from_raw_parts_mut(sys::N_VGetArrayPointer(ydot), n),
-        )
-    };
-    let flag = data.call("right-hand side", t, |p| p.rhs(t, y, ydot));
-    if flag == 0
-        && let Some(i) = ydot.iter().position(|v| !v.is_finite())
-    {
-        // A non-finite derivative poisons every later step; ask for a smaller step, and let
-        // CVODE give up with a clear flag if that does not help.
-        data.callback_error = Some((
-            "right-hand side",
-            t,
-            CallbackError::Recoverable(format!("non-finite derivative dy[{i}]/dt = {}", ydot[i])),
-        ));
-        return 1;
+impl<P: ErrorWeights> Cvode<P> {
+    /// Let the problem choose the error weights ([`ErrorWeights`], `CVodeWFtolerances`) in
+    /// place of the configured tolerances, from now on (restarts included).
+    pub fn use_error_weights(&mut self) -> Result<(), SolverError> {
+        // SAFETY: valid memory; the trampoline is instantiated for this `P` and reaches the
+        // user data registered with CVodeSetUserData.
+        self.check("CVodeWFtolerances", unsafe {
+            sys::CVodeWFtolerances(self.mem.as_raw(), Some(callbacks::error_weights::<P>))
+        })
+        .map(drop)
     }
-    flag
 }
 
-/// `CVLsJacFn` for problem `P`.
-unsafe extern "C" fn jac_trampoline<P: OdeSystem>(
-    t: f64,
-    y: sys::N_Vector,
-    fy: sys::N_Vector,
-    jac: sys::SUNMatrix,
-    user_data: *mut c_void,
-    _tmp1: sys::N_Vector,
-    _tmp2: sys::N_Vector,
-    _tmp3: sys::N_Vector,
-) -> c_int {
-    // SAFETY: as in `rhs_trampoline`; `jac` is the dense n-by-n matrix attached to the linear
-    // solver, stored column-major with leading dimension n.
-    let data = unsafe { &mut *user_data.cast::<CallbackData<P>>() };
-    let n = data.n;
-    // SAFETY: serial vectors of length n and the dense matrix's n·n column-major entries, valid
-    // for the duration of this call.
-    let (y, fy, entries) = unsafe {
-        (
-            std::slice::from_raw_parts(sys::N_VGetArrayPointer(y), n),
-            std::slice::from_raw_parts(sys::N_VGetArrayPointer(fy), n),
-            std::slice::from_raw_parts_mut(sys::SUNDenseMatrix_Data(jac), n * n),
-        )
-    };
-    entries.fill(0.0);
-    data.call("Jacobian", t, |p| {
-        p.jacobian(t, y, fy, DMatrixViewMut::from_slice(entries, n, n))
-    })
-}
-
-/// `CVRootFn` for problem `P`.
-unsafe extern "C" fn root_trampoline<P: OdeSystem>(
-    t: f64,
-    y: sys::N_Vector,
-    gout: *mut f64,
-    user_data: *mut c_void,
-) -> c_int {
-    // SAFETY: as in `rhs_trampoline`; `gout` has room for the `nroots` values registered with
-    // CVodeRootInit.
-    let data = unsafe { &mut *user_data.cast::<CallbackData<P>>() };
-    let (n, nroots) = (data.n, data.nroots);
-    // SAFETY: `y` is a serial vector of length n and `gout` holds `nroots` values, valid for
-    // the duration of this call.
-    let (y, g) = unsafe {
-        (
-            std::slice::from_raw_parts(sys::N_VGetArrayPointer(y), n),
-            std::slice::from_raw_parts_mut(gout, nroots),
-        )
-    };
-    data.call("root functions", t, |p| p.roots(t, y, g))
-}
-
-/// `CVErrHandlerFn`: keep CVODE's messages in the callback data instead of printing them.
-unsafe extern "C" fn error_handler<P>(
-    error_code: c_int,
-    _module: *const c_char,
-    function: *const c_char,
-    msg: *mut c_char,
-    user_data: *mut c_void,
-) {
-    let _ = catch_unwind(AssertUnwindSafe(|| {
-        // SAFETY: `user_data` is this solver's CallbackData<P> (registered with the handler);
-        // CVODE passes NUL-terminated strings or NULL.
-        let data = unsafe { &mut *user_data.cast::<CallbackData<P>>() };
-        let text = |p: *const c_char| {
-            if p.is_null() {
-                String::new()
-            } else {
-                // SAFETY: non-null strings from CVODE are NUL-terminated and outlive the call.
-                unsafe { CStr::from_ptr(p) }.to_string_lossy().into_owned()
-            }
-        };
-        let line = format!("{}: {}", text(function), text(msg));
-        if error_code == sys::CV_WARNING {
-            if data.warnings.len() < MAX_WARNINGS {
-                data.warnings.push(line);
-            }
-        } else {
-            data.message = line;
+impl<P: Projection> Cvode<P> {
+    /// Project the solution onto the problem's constraint manifold after each step
+    /// ([`Projection`], `CVodeSetProjFn` and its options). BDF only.
+    pub fn set_projection(&mut self, options: &ProjectionOptions) -> Result<(), SolverError> {
+        if self.method != Method::Bdf {
+            return Err(SolverError::invalid(
+                "projection",
+                "on",
+                "CVODE projects with BDF only",
+            ));
         }
-    }));
+        options.validate()?;
+        let m = self.mem.as_raw();
+        // SAFETY: valid memory; the trampoline is instantiated for this `P`.
+        self.check("CVodeSetProjFn", unsafe {
+            sys::CVodeSetProjFn(m, Some(callbacks::projection::<P>))
+        })?;
+        self.projection = true;
+        // SAFETY: valid memory; plain values (validated above).
+        self.check("CVodeSetProjErrEst", unsafe {
+            sys::CVodeSetProjErrEst(m, c_int::from(options.project_error))
+        })?;
+        let frequency = c_long::try_from(options.frequency).unwrap_or(c_long::MAX);
+        // SAFETY: as above.
+        self.check("CVodeSetProjFrequency", unsafe {
+            sys::CVodeSetProjFrequency(m, frequency)
+        })?;
+        if let Some(fails) = options.max_failures {
+            let fails = c_int::try_from(fails).unwrap_or(c_int::MAX);
+            // SAFETY: as above.
+            self.check("CVodeSetMaxNumProjFails", unsafe {
+                sys::CVodeSetMaxNumProjFails(m, fails)
+            })?;
+        }
+        if let Some(eps) = options.eps {
+            // SAFETY: as above.
+            self.check("CVodeSetEpsProj", unsafe { sys::CVodeSetEpsProj(m, eps) })?;
+        }
+        if let Some(eta) = options.fail_eta {
+            // SAFETY: as above.
+            self.check("CVodeSetProjFailEta", unsafe {
+                sys::CVodeSetProjFailEta(m, eta)
+            })?;
+        }
+        Ok(())
+    }
+}
+
+/// CVODE flags that name a user callback as the cause.
+const CALLBACK_FLAGS: [c_int; 9] = [
+    sys::CV_LSETUP_FAIL,
+    sys::CV_LSOLVE_FAIL,
+    sys::CV_RHSFUNC_FAIL,
+    sys::CV_FIRST_RHSFUNC_ERR,
+    sys::CV_REPTD_RHSFUNC_ERR,
+    sys::CV_UNREC_RHSFUNC_ERR,
+    sys::CV_RTFUNC_FAIL,
+    sys::CV_PROJFUNC_FAIL,
+    sys::CV_REPTD_PROJFUNC_ERR,
+];
+
+type RootFn = unsafe extern "C" fn(f64, sys::N_Vector, *mut f64, *mut c_void) -> c_int;
+type JacFn = unsafe extern "C" fn(
+    f64,
+    sys::N_Vector,
+    sys::N_Vector,
+    sys::SUNMatrix,
+    *mut c_void,
+    sys::N_Vector,
+    sys::N_Vector,
+    sys::N_Vector,
+) -> c_int;
+
+/// The checks every backend makes on a (re)start: the length, a finite `t0`, a finite `y0`.
+fn check_state(n: usize, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
+    if y0.len() != n {
+        return Err(SolverError::invalid(
+            "y0",
+            format!("{} values", y0.len()),
+            format!("needs {n}"),
+        ));
+    }
+    if !t0.is_finite() {
+        return Err(SolverError::invalid("t0", t0, "must be finite"));
+    }
+    if let Some(i) = y0.iter().position(|v| !v.is_finite()) {
+        return Err(SolverError::invalid(
+            format!("y0[{i}]"),
+            y0[i],
+            "must be finite",
+        ));
+    }
+    Ok(())
 }
 
 impl<P: OdeSystem> Integrator for Cvode<P> {
@@ -731,14 +774,7 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
     }
 
     fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
-        let n = self.data.get().n;
-        if y0.len() != n {
-            return Err(SolverError::invalid(
-                "y0",
-                format!("{} values", y0.len()),
-                format!("needs {n}"),
-            ));
-        }
+        check_state(self.data.get().n, t0, y0)?;
         self.y.as_mut_slice().copy_from_slice(y0);
         // SAFETY: valid memory and vector; CVodeReInit copies y0 and calls no callback.
         self.check("CVodeReInit", unsafe {
@@ -746,24 +782,37 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         })?;
         self.t = t0;
         self.t_start = t0;
-        self.tstop = None;
         self.f_now_valid = false;
         self.extra_rhs_evals = 0;
-        Ok(())
+        // CVodeReInit keeps a stop time armed; a restart has no memory of the past.
+        self.disarm_stop_time()
     }
 
     fn set_stop_time(&mut self, tstop: f64) -> Result<(), SolverError> {
-        if !tstop.is_finite() {
-            return Err(SolverError::invalid("stop time", tstop, "must be finite"));
+        if !tstop.is_finite() || tstop < self.t {
+            return Err(SolverError::invalid(
+                "stop time",
+                tstop,
+                format!("must be finite and >= t = {}", self.t),
+            ));
         }
-        // SAFETY: valid memory.
-        self.check("CVodeSetStopTime", unsafe {
-            sys::CVodeSetStopTime(self.mem.as_raw(), tstop)
-        })?;
+        if tstop == self.t {
+            // Reached at once by the next call; CVODE itself would reject it as no interval.
+            self.disarm_stop_time()?;
+        } else {
+            // SAFETY: valid memory; a plain value, not behind tn (checked above).
+            self.check("CVodeSetStopTime", unsafe {
+                sys::CVodeSetStopTime(self.mem.as_raw(), tstop)
+            })?;
+            self.tstop_in_cvode = true;
+        }
         self.tstop = Some(tstop);
         Ok(())
     }
 
+    /// One internal step. After [`StepOutcome::Events`] the next call returns the rest of
+    /// the same internal step ([`StepOutcome::Step`] at [`Cvode::internal_time`]), so it
+    /// adds nothing to [`Stats::steps`]; any later roots inside that step come first.
     fn step(&mut self) -> Result<StepOutcome, SolverError> {
         // In one-step mode `tout` only tells CVODE the direction and bounds its first step.
         let tout = self.tstop.unwrap_or(self.t + self.t.abs().max(1.0));
@@ -774,6 +823,8 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         }
     }
 
+    /// To `tout` or the stop time; with CVODE's own root finding, to the first root on the
+    /// way ([`StepOutcome::Events`] at the root's time; call again to go on to `tout`).
     fn advance(&mut self, tout: f64, y_out: &mut [f64]) -> Result<(f64, StepOutcome), SolverError> {
         if tout < self.t {
             return Err(SolverError::TimeOutOfRange {
@@ -782,22 +833,20 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
                 hi: f64::INFINITY,
             });
         }
-        loop {
-            match self.solve(tout, y_out, Task::Normal)? {
-                (t, Outcome::StopTime) => return Ok((t, StepOutcome::StopTime)),
-                (t, Outcome::Reached) => return Ok((t, StepOutcome::Step)),
-                // Native roots are reported through `solve`; here they are only waypoints.
-                (_, Outcome::Roots(_)) => continue,
-            }
-        }
+        Ok(match self.solve(tout, y_out, Task::Normal)? {
+            (t, Outcome::StopTime) => (t, StepOutcome::StopTime),
+            (t, Outcome::Reached) => (t, StepOutcome::Step),
+            (t, Outcome::Roots(events)) => (t, StepOutcome::Events(events)),
+        })
     }
 
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
         if out.len() != self.data.get().n {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
-        // CVodeGetDky's own range test, made here so that CVODE never calls the error handler
-        // (which writes the callback data) while a caller may hold `&self.problem()`.
+        // CVodeGetDky's own range test, made here so that CVODE never reports an error (which
+        // is harmless to the problem, the handler writes only the message inbox) for a time
+        // the caller got wrong.
         let (mut tcur, mut hu) = (self.t, 0.0);
         // SAFETY: valid memory; the getters only read it.
         unsafe {
@@ -817,7 +866,7 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         // call, and `Cvode` is not `Sync`, so no other call runs concurrently.
         let scratch = unsafe { &*self.scratch.get() };
         // SAFETY: valid memory and a scratch vector of length n; `t` and `k` are in range
-        // (checked above), so CVODE neither fails nor calls the error handler.
+        // (checked above), and CVodeGetDky calls no user callback.
         let flag = unsafe { sys::CVodeGetDky(self.mem.as_raw(), t, k as c_int, scratch.as_raw()) };
         if flag < 0 {
             return Err(SolverError::TimeOutOfRange {
@@ -863,69 +912,25 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
     }
 
     fn stats(&self) -> Stats {
-        let m = self.mem.as_raw();
-        let (mut nst, mut nfe, mut nsetups, mut netf) =
-            (0 as c_long, 0 as c_long, 0 as c_long, 0 as c_long);
-        let (mut qlast, mut qcur) = (0 as c_int, 0 as c_int);
-        let (mut h0, mut hlast, mut hcur, mut tcur) = (0.0, 0.0, 0.0, 0.0);
-        let (mut nni, mut nncf, mut nje, mut nfels, mut nge) = (
-            0 as c_long,
-            0 as c_long,
-            0 as c_long,
-            0 as c_long,
-            0 as c_long,
-        );
-        // SAFETY: valid memory; the getters only write their outputs. A getter that does not
-        // apply (no linear solver, no roots) returns an error and leaves its output at 0.
-        unsafe {
-            sys::CVodeGetIntegratorStats(
-                m,
-                &mut nst,
-                &mut nfe,
-                &mut nsetups,
-                &mut netf,
-                &mut qlast,
-                &mut qcur,
-                &mut h0,
-                &mut hlast,
-                &mut hcur,
-                &mut tcur,
-            );
-            sys::CVodeGetNonlinSolvStats(m, &mut nni, &mut nncf);
-            sys::CVodeGetNumJacEvals(m, &mut nje);
-            sys::CVodeGetNumLinRhsEvals(m, &mut nfels);
-            sys::CVodeGetNumGEvals(m, &mut nge);
-        }
-        let count = |v: c_long| v.max(0) as u64;
+        let s = self.cvode_stats();
         Stats {
-            steps: count(nst),
-            error_test_failures: count(netf),
-            rhs_evals: count(nfe) + self.extra_rhs_evals,
-            ls_rhs_evals: count(nfels),
-            jac_evals: count(nje),
-            ls_setups: count(nsetups),
-            nonlinear_iters: count(nni),
-            nonlinear_conv_failures: count(nncf),
-            root_evals: count(nge),
+            steps: s.steps,
+            error_test_failures: s.error_test_failures,
+            rhs_evals: s.rhs_evals + self.extra_rhs_evals,
+            ls_rhs_evals: s.ls_rhs_evals,
+            jac_evals: s.jac_evals,
+            ls_setups: s.ls_setups,
+            nonlinear_iters: s.nonlinear_iters,
+            nonlinear_conv_failures: s.nonlinear_conv_failures,
+            root_evals: s.root_evals,
             attempted_steps: 0,
             restarts: 0,
-            initial_step: h0,
-            last_step: hlast,
-            current_step: hcur,
-            last_order: qlast.max(0) as u32,
-            current_order: qcur.max(0) as u32,
+            initial_step: s.initial_step,
+            last_step: s.last_step,
+            current_step: s.current_step,
+            last_order: s.last_order,
+            current_order: s.current_order,
             stiffness_detected_at: Vec::new(),
         }
-    }
-}
-
-impl<P: OdeSystem> Cvode<P> {
-    /// CVODE's internal time `tn`: the end of the last internal step, which in `Normal` mode
-    /// can lie beyond the output time returned.
-    pub fn internal_time(&self) -> f64 {
-        let mut tcur = self.t;
-        // SAFETY: valid memory; the getter only reads it.
-        unsafe { sys::CVodeGetCurrentTime(self.mem.as_raw(), &mut tcur) };
-        tcur
     }
 }

@@ -4,6 +4,7 @@
 //! Everything here is private to [`crate::cvode`]; the public API never shows a raw pointer.
 
 use std::ffi::{CStr, c_void};
+use std::os::raw::{c_int, c_long};
 use std::ptr::{self, NonNull};
 
 use sundials_sys as sys;
@@ -15,12 +16,34 @@ unsafe extern "C" {
     fn free(ptr: *mut c_void);
 }
 
+// CVODES' diagonal linear solver: `cvodes/cvodes_diag.h` is not among the headers sundials-sys
+// binds, so its four functions are declared here (identical in SUNDIALS 6 and 7).
+unsafe extern "C" {
+    pub(crate) fn CVDiag(cvode_mem: *mut c_void) -> c_int;
+    pub(crate) fn CVDiagGetWorkSpace(
+        cvode_mem: *mut c_void,
+        lenrw: *mut c_long,
+        leniw: *mut c_long,
+    ) -> c_int;
+    pub(crate) fn CVDiagGetNumRhsEvals(cvode_mem: *mut c_void, nfe: *mut c_long) -> c_int;
+}
+
+/// The struct behind one of SUNDIALS' handle typedefs (`SUNContext` is `*mut SUNContext_` on
+/// SUNDIALS 7 but `*mut _SUNContext` on 6), so the owners below name no version's spelling.
+pub(crate) trait Handle {
+    type Target;
+}
+impl<T> Handle for *mut T {
+    type Target = T;
+}
+type Pointee<H> = <H as Handle>::Target;
+
 /// The name of a CVODE return flag, e.g. `CV_TOO_MUCH_WORK`.
 pub(crate) fn flag_name(flag: i32) -> String {
     // SAFETY: CVodeGetReturnFlagName accepts any flag value and returns either NULL or a
     // NUL-terminated string from malloc, which we copy and then free exactly once.
     unsafe {
-        let name = sys::CVodeGetReturnFlagName(flag as std::os::raw::c_long);
+        let name = sys::CVodeGetReturnFlagName(flag as c_long);
         if name.is_null() {
             return format!("flag {flag}");
         }
@@ -43,13 +66,14 @@ pub(crate) fn allocation_failure(function: &'static str) -> SolverError {
 }
 
 /// A `SUNContext`: every other SUNDIALS object belongs to one and must be freed before it.
-pub(crate) struct Context(NonNull<sys::_SUNContext>);
+pub(crate) struct Context(NonNull<Pointee<sys::SUNContext>>);
 
 impl Context {
     pub(crate) fn new() -> Result<Self, SolverError> {
         let mut ctx: sys::SUNContext = ptr::null_mut();
-        // SAFETY: SUNContext_Create writes a new context into `ctx` or returns an error; the
-        // communicator is null for SUNDIALS 6 built without MPI (sundials-sys' comm_no_mpi).
+        // SAFETY: SUNContext_Create writes a new context into `ctx` or returns an error. The
+        // communicator is sundials-sys' "no MPI" value for the version bound: NULL on
+        // SUNDIALS 6, SUN_COMM_NULL on 7 (where the call returns a SUNErrCode, 0 on success).
         let flag = unsafe { sys::SUNContext_Create(sys::comm_no_mpi(), &mut ctx) };
         match NonNull::new(ctx) {
             Some(ctx) if flag == 0 => Ok(Context(ctx)),
@@ -77,14 +101,13 @@ impl Drop for Context {
 
 /// A serial `N_Vector` of `len` doubles, owning its data.
 pub(crate) struct NVector {
-    raw: NonNull<sys::_generic_N_Vector>,
+    raw: NonNull<Pointee<sys::N_Vector>>,
     len: usize,
 }
 
 impl NVector {
     pub(crate) fn new(len: usize, ctx: &Context) -> Result<Self, SolverError> {
-        let n =
-            i64::try_from(len).map_err(|_| SolverError::invalid("dimension", len, "too large"))?;
+        let n = index(len)?;
         // SAFETY: N_VNew_Serial allocates a vector of n doubles owned by the returned object.
         let raw = unsafe { sys::N_VNew_Serial(n, ctx.as_raw()) };
         let raw = NonNull::new(raw).ok_or_else(|| allocation_failure("N_VNew_Serial"))?;
@@ -121,17 +144,38 @@ impl Drop for NVector {
     }
 }
 
-/// A dense `SUNMatrix`.
-pub(crate) struct DenseMatrix(NonNull<sys::_generic_SUNMatrix>);
+/// A length or bandwidth as SUNDIALS' `sunindextype` (i64, checked by build.rs).
+fn index(value: usize) -> Result<i64, SolverError> {
+    i64::try_from(value).map_err(|_| SolverError::invalid("dimension", value, "too large"))
+}
 
-impl DenseMatrix {
-    pub(crate) fn new(n: usize, ctx: &Context) -> Result<Self, SolverError> {
-        let n = n as i64;
+/// A `SUNMatrix`: dense, or band with the storage LU factorisation needs.
+pub(crate) struct Matrix(NonNull<Pointee<sys::SUNMatrix>>);
+
+impl Matrix {
+    pub(crate) fn dense(n: usize, ctx: &Context) -> Result<Self, SolverError> {
+        let n = index(n)?;
         // SAFETY: SUNDenseMatrix allocates an n-by-n matrix or returns NULL.
         let raw = unsafe { sys::SUNDenseMatrix(n, n, ctx.as_raw()) };
         NonNull::new(raw)
-            .map(DenseMatrix)
+            .map(Matrix)
             .ok_or_else(|| allocation_failure("SUNDenseMatrix"))
+    }
+
+    /// An n-by-n band matrix with `upper` super- and `lower` sub-diagonals; SUNDIALS stores
+    /// `min(n - 1, upper + lower)` rows above the diagonal for the band LU's fill-in.
+    pub(crate) fn band(
+        n: usize,
+        upper: usize,
+        lower: usize,
+        ctx: &Context,
+    ) -> Result<Self, SolverError> {
+        let (n, mu, ml) = (index(n)?, index(upper)?, index(lower)?);
+        // SAFETY: SUNBandMatrix allocates the band matrix or returns NULL.
+        let raw = unsafe { sys::SUNBandMatrix(n, mu, ml, ctx.as_raw()) };
+        NonNull::new(raw)
+            .map(Matrix)
+            .ok_or_else(|| allocation_failure("SUNBandMatrix"))
     }
 
     pub(crate) fn as_raw(&self) -> sys::SUNMatrix {
@@ -139,29 +183,41 @@ impl DenseMatrix {
     }
 }
 
-impl Drop for DenseMatrix {
+impl Drop for Matrix {
     fn drop(&mut self) {
-        // SAFETY: created by SUNDenseMatrix, destroyed once, after the linear solver and the
-        // CVODE memory that refer to it.
+        // SAFETY: created by SUNDenseMatrix or SUNBandMatrix, destroyed once, after the linear
+        // solver and the CVODE memory that refer to it.
         unsafe { sys::SUNMatDestroy(self.as_raw()) };
     }
 }
 
-/// A dense direct `SUNLinearSolver`.
-pub(crate) struct LinearSolver(NonNull<sys::_generic_SUNLinearSolver>);
+/// A direct `SUNLinearSolver` (dense or band LU).
+pub(crate) struct LinearSolver(NonNull<Pointee<sys::SUNLinearSolver>>);
 
 impl LinearSolver {
     pub(crate) fn dense(
         template: &NVector,
-        matrix: &DenseMatrix,
+        matrix: &Matrix,
         ctx: &Context,
     ) -> Result<Self, SolverError> {
-        // SAFETY: the template vector and matrix are valid; the solver keeps no reference to
-        // the template and is freed before the matrix.
+        // SAFETY: the template vector and dense matrix are valid; the solver keeps no
+        // reference to the template and is freed before the matrix.
         let raw = unsafe { sys::SUNLinSol_Dense(template.as_raw(), matrix.as_raw(), ctx.as_raw()) };
         NonNull::new(raw)
             .map(LinearSolver)
             .ok_or_else(|| allocation_failure("SUNLinSol_Dense"))
+    }
+
+    pub(crate) fn band(
+        template: &NVector,
+        matrix: &Matrix,
+        ctx: &Context,
+    ) -> Result<Self, SolverError> {
+        // SAFETY: as in `dense`, with a band matrix (SUNLinSol_Band checks its storage).
+        let raw = unsafe { sys::SUNLinSol_Band(template.as_raw(), matrix.as_raw(), ctx.as_raw()) };
+        NonNull::new(raw)
+            .map(LinearSolver)
+            .ok_or_else(|| allocation_failure("SUNLinSol_Band"))
     }
 
     pub(crate) fn as_raw(&self) -> sys::SUNLinearSolver {
@@ -171,8 +227,43 @@ impl LinearSolver {
 
 impl Drop for LinearSolver {
     fn drop(&mut self) {
-        // SAFETY: created by SUNLinSol_Dense, freed once, after the CVODE memory.
+        // SAFETY: created by SUNLinSol_Dense or SUNLinSol_Band, freed once, after the CVODE
+        // memory.
         unsafe { sys::SUNLinSolFree(self.as_raw()) };
+    }
+}
+
+/// A `SUNNonlinearSolver` attached by the wrapper (CVODE frees only the Newton solver it
+/// creates itself).
+pub(crate) struct NonlinearSolver(NonNull<Pointee<sys::SUNNonlinearSolver>>);
+
+impl NonlinearSolver {
+    /// Fixed-point (functional) iteration with `m` Anderson acceleration vectors (0: none).
+    pub(crate) fn fixed_point(
+        template: &NVector,
+        m: usize,
+        ctx: &Context,
+    ) -> Result<Self, SolverError> {
+        let m = c_int::try_from(m)
+            .map_err(|_| SolverError::invalid("acceleration vectors", m, "too many"))?;
+        // SAFETY: the template is a valid serial vector; the solver clones it and keeps no
+        // reference to it.
+        let raw = unsafe { sys::SUNNonlinSol_FixedPoint(template.as_raw(), m, ctx.as_raw()) };
+        NonNull::new(raw)
+            .map(NonlinearSolver)
+            .ok_or_else(|| allocation_failure("SUNNonlinSol_FixedPoint"))
+    }
+
+    pub(crate) fn as_raw(&self) -> sys::SUNNonlinearSolver {
+        self.0.as_ptr()
+    }
+}
+
+impl Drop for NonlinearSolver {
+    fn drop(&mut self) {
+        // SAFETY: created by SUNNonlinSol_FixedPoint, freed once, after the CVODE memory that
+        // uses it.
+        unsafe { sys::SUNNonlinSolFree(self.as_raw()) };
     }
 }
 

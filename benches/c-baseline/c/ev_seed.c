@@ -12,7 +12,7 @@
 #include <math.h>
 #include <stdlib.h>
 
-#include <cvode/cvode.h>
+#include <cvodes/cvodes.h> /* CVODES, the library evsim links: one CVODE in the process */
 #include <nvector/nvector_serial.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>

@@ -52,5 +52,11 @@ pub fn seed_drive(rtol: f64, output_step: f64) -> Option<CRun> {
     (flag == 0).then_some(run)
 }
 
-/// Whether the C baseline was built (SUNDIALS headers present).
+/// Without the C baseline (no SUNDIALS headers, or evsim on its vendored SUNDIALS): `None`.
+#[cfg(not(has_sundials))]
+pub fn seed_drive(_rtol: f64, _output_step: f64) -> Option<CRun> {
+    None
+}
+
+/// Whether the C baseline was built (system SUNDIALS headers present, evsim not vendored).
 pub const AVAILABLE: bool = cfg!(has_sundials);
