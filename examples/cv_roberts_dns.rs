@@ -11,11 +11,15 @@
 //!
 //! on 0 <= t <= 4e10, BDF with a dense user Jacobian, rtol 1e-4 and atol (1e-8, 1e-14, 1e-6).
 //! Prints the same lines as the C program, so its output can be compared with
-//! `cvRoberts_dns.out` line by line (`tests/cv_roberts_dns.rs` does).
+//! `cvRoberts_dns.out` line by line (`tests/sundials_examples.rs` does).
 
 use evsim::cvode::{Cvode, CvodeConfig, Outcome, RootDirection, Task};
-use evsim::ode::{AbsTol, CallbackResult, Integrator, OdeSystem, Tolerances};
+use evsim::ode::{AbsTol, CallbackResult, OdeSystem, Tolerances};
 use nalgebra::DMatrixViewMut;
+
+#[path = "common/c_format.rs"]
+mod c_format;
+use c_format::exp as c_exp;
 
 const RTOL: f64 = 1.0e-4;
 const ATOL: [f64; 3] = [1.0e-8, 1.0e-14, 1.0e-6];
@@ -70,41 +74,6 @@ impl OdeSystem for Roberts {
         g[0] = y[0] - 0.0001;
         g[1] = y[2] - 0.01;
         Ok(())
-    }
-}
-
-/// C's `%.{prec}e`: the exponent has a sign and at least two digits.
-fn c_exp(x: f64, prec: usize) -> String {
-    let s = format!("{x:.prec$e}");
-    let (mantissa, exponent) = s.split_once('e').expect("`{:e}` always has an exponent");
-    let exponent: i32 = exponent.parse().expect("`{:e}` exponents are integers");
-    let sign = if exponent < 0 { '-' } else { '+' };
-    format!("{mantissa}e{sign}{:02}", exponent.abs())
-}
-
-/// C's `%.{prec}g`.
-fn c_general(x: f64, prec: usize) -> String {
-    if x == 0.0 {
-        return "0".into();
-    }
-    let exp_form = format!("{x:.*e}", prec - 1);
-    let exponent: i32 = exp_form
-        .split_once('e')
-        .map_or(0, |(_, e)| e.parse().unwrap_or(0));
-    let strip = |s: String| {
-        if s.contains('.') {
-            s.trim_end_matches('0').trim_end_matches('.').to_string()
-        } else {
-            s
-        }
-    };
-    if exponent < -4 || exponent >= prec as i32 {
-        let s = c_exp(x, prec - 1);
-        let (m, e) = s.split_once('e').expect("c_exp has an exponent");
-        format!("{}e{e}", strip(m.to_string()))
-    } else {
-        let decimals = (prec as i32 - 1 - exponent).max(0) as usize;
-        strip(format!("{x:.decimals$}"))
     }
 }
 
@@ -165,28 +134,7 @@ fn main() -> Result<(), evsim::ode::SolverError> {
         }
     }
 
-    let stats = solver.stats();
-    let int = |label: &str, v: u64| println!("{label:<29}= {v}");
-    let real = |label: &str, v: f64| println!("{label:<29}= {}", c_general(v, 16));
-    println!("\nFinal Statistics:");
-    real("Current time", solver.internal_time());
-    int("Steps", stats.steps);
-    int("Error test fails", stats.error_test_failures);
-    real("Initial step size", stats.initial_step);
-    real("Last step size", stats.last_step);
-    real("Current step size", stats.current_step);
-    int("Last method order", stats.last_order.into());
-    int("Current method order", stats.current_order.into());
-    int("RHS fn evals", stats.rhs_evals);
-    int("NLS iters", stats.nonlinear_iters);
-    int("NLS fails", stats.nonlinear_conv_failures);
-    real(
-        "NLS iters per step",
-        stats.nonlinear_iters as f64 / stats.steps as f64,
-    );
-    int("LS setups", stats.ls_setups);
-    int("Jac fn evals", stats.jac_evals);
-    int("LS RHS fn evals", stats.ls_rhs_evals);
-    int("Root fn evals", stats.root_evals);
+    // CVodePrintAllStats(cvode_mem, stdout, SUN_OUTPUTFORMAT_TABLE)
+    println!("\nFinal Statistics:\n{}", solver.cvode_stats());
     Ok(())
 }
