@@ -84,23 +84,24 @@ fn run_to(s: &mut Cvode<Faulty>, t: f64) -> Result<(f64, evsim::cvode::Outcome),
 }
 
 #[test]
-fn a_recoverable_failure_that_persists_ends_in_cvodes_error_with_the_time() {
+fn a_recoverable_failure_that_persists_ends_in_the_callbacks_error_with_the_time() {
     let mut s = solver(Fault::Recoverable);
     let err = run_to(&mut s, 1.0).unwrap_err();
-    let SolverError::Backend(f) = &err else {
+    let SolverError::Callback { what, t, source } = &err else {
         panic!("{err}")
     };
-    assert_eq!(f.function, "CVode");
-    assert!(f.flag < 0);
-    assert!(f.flag_name.starts_with("CV_"), "{}", f.flag_name);
-    assert!(f.t >= 0.5 && f.t < 1.0, "failed at {}", f.t);
-    assert!(
-        f.message.contains("outside the table"),
-        "the callback's message is kept: {}",
-        f.message
-    );
-    // The solver is still usable: its state is where it stopped.
-    assert!(s.t() <= 1.0);
+    assert_eq!(*what, "right-hand side");
+    assert!(*t > 0.5 && *t < 1.0, "failed at {t}");
+    let CallbackError::Recoverable(message) = source else {
+        panic!("{source}")
+    };
+    assert!(message.contains("outside the table"), "{message}");
+    // CVODE crept up to t = 0.5 with ever smaller steps until its step budget ran out; its
+    // flag stays visible.
+    assert!(message.contains("(CVode returned CV_"), "{message}");
+    // The solver is still usable: its state is where CVODE stopped, before the failure.
+    assert!(s.t() >= 0.0 && s.t() <= 0.5 + 1e-9, "t = {}", s.t());
+    assert!((s.y()[0] - (-s.t()).exp()).abs() < 1e-6, "y = {:?}", s.y());
 }
 
 #[test]
@@ -117,23 +118,31 @@ fn a_transient_recoverable_failure_is_retried_and_the_run_succeeds() {
 fn a_fatal_failure_stops_at_once_with_cvodes_flag() {
     let mut s = solver(Fault::Fatal);
     let err = run_to(&mut s, 1.0).unwrap_err();
-    let SolverError::Backend(f) = &err else {
+    let SolverError::Callback {
+        what,
+        source: CallbackError::Fatal(message),
+        ..
+    } = &err
+    else {
         panic!("{err}")
     };
-    assert_eq!(f.flag_name, "CV_RHSFUNC_FAIL");
-    assert!(f.message.contains("sensor lost"), "{}", f.message);
-    assert!(err.to_string().contains("CV_RHSFUNC_FAIL") && err.to_string().contains("at t ="));
+    assert_eq!(*what, "right-hand side");
+    assert!(message.contains("sensor lost"), "{message}");
+    assert!(message.contains("CV_RHSFUNC_FAIL"), "{message}");
+    let text = err.to_string();
+    assert!(text.starts_with("right-hand side failed at t = "), "{text}");
 }
 
 #[test]
 fn a_nan_derivative_is_reported_with_the_time() {
     let mut s = solver(Fault::NaN);
     let err = run_to(&mut s, 1.0).unwrap_err();
-    let SolverError::Backend(f) = &err else {
+    let SolverError::Callback { what, t, source } = &err else {
         panic!("{err}")
     };
-    assert!(f.message.contains("non-finite"), "{}", f.message);
-    assert!(f.t >= 0.5 && f.t < 1.0);
+    assert_eq!(*what, "right-hand side");
+    assert!(source.to_string().contains("non-finite"), "{source}");
+    assert!(*t > 0.5 && *t < 1.0);
 }
 
 #[test]

@@ -3,7 +3,8 @@
 
 use evsim::ode::events::{Event, EventLocator, EventOptions, either_way};
 use evsim::ode::{
-    Direction, Integrator, OdeSystem, SolverError, StepControl, StepOutcome, Tolerances,
+    AbsTol, CallbackError, CallbackResult, Direction, Integrator, OdeSystem, SolverError,
+    StepControl, StepOutcome, Tolerances,
 };
 use evsim::reference::{Arenstorf, Decay, FallingBall, GrazingOscillator, Oscillator, Ramp};
 use evsim::rk45::{Rk45, Rk45Config};
@@ -21,6 +22,7 @@ fn backends<P: OdeSystem + Clone + 'static>(
         step: step.clone(),
         ..Default::default()
     };
+    #[cfg_attr(not(feature = "sundials"), allow(unused_mut))]
     let mut all: Vec<Box<dyn Integrator<Problem = P>>> =
         vec![Box::new(Rk45::new(problem.clone(), t0, y0, &rk).unwrap())];
     #[cfg(feature = "sundials")]
@@ -459,7 +461,7 @@ fn interior_checks_find_a_double_crossing_inside_one_step() {
 #[test]
 fn invalid_tolerances_are_errors_not_panics() {
     for (rtol, atol) in [
-        (0.0, 1e-8),
+        (0.0, 0.0),
         (-1e-6, 1e-8),
         (1.0, 1e-8),
         (f64::NAN, 1e-8),
@@ -486,5 +488,265 @@ fn invalid_tolerances_are_errors_not_panics() {
                 .expect("must fail");
             assert!(matches!(err, SolverError::InvalidOption { .. }), "{err}");
         }
+    }
+}
+
+/// rtol = 0 with a positive atol is a pure absolute error control (CVODE's cvDirectDemo_ls
+/// runs that way): legal on both backends, and the absolute error follows atol even where
+/// the solution is large.
+#[test]
+fn zero_rtol_with_positive_atol_is_a_pure_absolute_control_on_both_backends() {
+    let p = Decay { lambda: 1.0 };
+    let (y0, t_end) = (1e3, 2.0);
+    let exact = p.exact(y0, t_end);
+    let mut errors: Vec<(String, f64, f64)> = Vec::new();
+    for atol in [1e-4, 1e-8] {
+        for mut integ in backends(
+            &p,
+            0.0,
+            &[y0],
+            Tolerances::new(0.0, atol),
+            StepControl {
+                max_steps: Some(100_000),
+                ..Default::default()
+            },
+        ) {
+            let mut y = [0.0];
+            integ.advance(t_end, &mut y).unwrap();
+            let err = (y[0] - exact).abs();
+            // A relative control of the same size would allow 1e3 times more: the absolute
+            // one keeps the error within a small multiple of atol itself.
+            assert!(
+                err < 50.0 * atol,
+                "{} atol {atol}: error {err}",
+                integ.name()
+            );
+            errors.push((integ.name().to_string(), atol, err));
+        }
+    }
+    for (name, _, coarse) in errors.iter().filter(|e| e.1 == 1e-4) {
+        let (_, _, fine) = errors.iter().find(|e| &e.0 == name && e.1 == 1e-8).unwrap();
+        assert!(coarse / fine > 1e2, "{name}: {coarse} vs {fine}");
+    }
+    // With rtol = 0 every absolute tolerance must be positive: a zero one is refused.
+    let zero_component = Tolerances {
+        rtol: 0.0,
+        atol: AbsTol::Vector(vec![0.0]),
+    };
+    let err = Rk45::new(
+        p,
+        0.0,
+        &[1.0],
+        &Rk45Config {
+            tolerances: zero_component.clone(),
+            ..Default::default()
+        },
+    )
+    .err()
+    .expect("rk45 refuses it");
+    assert!(err.to_string().contains("atol[0]"), "{err}");
+    #[cfg(feature = "sundials")]
+    {
+        use evsim::cvode::{Cvode, CvodeConfig};
+        let cfg = CvodeConfig {
+            tolerances: zero_component,
+            ..Default::default()
+        };
+        let err = Cvode::new(p, 0.0, &[1.0], &cfg).err().expect("cvode too");
+        assert!(err.to_string().contains("atol[0]"), "{err}");
+    }
+}
+
+/// `advance` to exactly the stop time reports `StopTime` (SUNDIALS 6.4's CVode itself returns
+/// plain success there), and the stop time is then spent: the next step is an ordinary one.
+#[test]
+fn reaching_the_stop_time_as_the_output_time_reports_stop_time_on_both_backends() {
+    let p = Decay { lambda: 1.0 };
+    for mut integ in backends(
+        &p,
+        0.0,
+        &[1.0],
+        Tolerances::new(1e-8, 1e-10),
+        StepControl::default(),
+    ) {
+        integ.set_stop_time(1.0).unwrap();
+        let mut y = [0.0];
+        let (t, outcome) = integ.advance(1.0, &mut y).unwrap();
+        assert_eq!(
+            (t, outcome),
+            (1.0, StepOutcome::StopTime),
+            "{}",
+            integ.name()
+        );
+        assert!((y[0] - p.exact(1.0, 1.0)).abs() < 1e-7);
+        let steps = integ.stats().steps;
+        assert_eq!(integ.step().unwrap(), StepOutcome::Step, "{}", integ.name());
+        assert!(integ.t() > 1.0 && integ.stats().steps == steps + 1);
+        // A stop time at the current time is reached at once, without a step.
+        let now = integ.t();
+        integ.set_stop_time(now).unwrap();
+        assert_eq!(
+            integ.step().unwrap(),
+            StepOutcome::StopTime,
+            "{}",
+            integ.name()
+        );
+        assert_eq!((integ.t(), integ.stats().steps), (now, steps + 1));
+    }
+}
+
+/// A restart has no memory of the past: a stop time armed before `reinit` (reached or not)
+/// no longer holds, whether the restart is later or earlier than that stop time.
+#[test]
+fn a_restart_after_an_advance_to_the_stop_time_forgets_it_on_both_backends() {
+    let p = Decay { lambda: 1.0 };
+    let tol = Tolerances::new(1e-9, 1e-12);
+    for (restart_at, go_to) in [(2.0, 3.0), (0.5, 2.0)] {
+        for mut integ in backends(&p, 0.0, &[1.0], tol.clone(), StepControl::default()) {
+            let name = integ.name();
+            integ.set_stop_time(1.0).unwrap();
+            let mut y = [0.0];
+            assert_eq!(
+                integ.advance(1.0, &mut y).unwrap().1,
+                StepOutcome::StopTime,
+                "{name}"
+            );
+            integ.reinit(restart_at, &[1.0]).unwrap();
+            let (t, outcome) = integ
+                .advance(go_to, &mut y)
+                .unwrap_or_else(|e| panic!("{name}: restart at {restart_at}: {e}"));
+            assert_eq!((t, outcome), (go_to, StepOutcome::Step), "{name}");
+            let exact = p.exact(1.0, go_to - restart_at);
+            assert!((y[0] - exact).abs() < 1e-7, "{name}: {} vs {exact}", y[0]);
+        }
+    }
+    // A stop time set but never reached does not survive a restart either.
+    for mut integ in backends(&p, 0.0, &[1.0], tol, StepControl::default()) {
+        integ.set_stop_time(5.0).unwrap();
+        let mut y = [0.0];
+        integ.advance(1.0, &mut y).unwrap();
+        integ.reinit(0.0, &[1.0]).unwrap();
+        let (t, outcome) = integ.advance(6.0, &mut y).unwrap();
+        assert_eq!((t, outcome), (6.0, StepOutcome::Step), "{}", integ.name());
+    }
+}
+
+#[test]
+fn both_backends_refuse_the_same_stop_times_and_restarts() {
+    let p = Decay { lambda: 1.0 };
+    for mut integ in backends(
+        &p,
+        0.0,
+        &[1.0],
+        Tolerances::default(),
+        StepControl::default(),
+    ) {
+        let name = integ.name();
+        let mut y = [0.0];
+        integ.advance(1.0, &mut y).unwrap();
+        let now = integ.t();
+        for bad in [now - 0.5, f64::NAN, f64::INFINITY] {
+            let err = integ.set_stop_time(bad).unwrap_err();
+            let SolverError::InvalidOption { name: option, .. } = &err else {
+                panic!("{name}: {err}")
+            };
+            assert_eq!(option, "stop time", "{name}");
+        }
+        for (t0, y0, option) in [
+            (1.0, f64::NAN, "y0[0]"),
+            (1.0, f64::INFINITY, "y0[0]"),
+            (f64::NAN, 1.0, "t0"),
+        ] {
+            let err = integ.reinit(t0, &[y0]).unwrap_err();
+            let SolverError::InvalidOption { name: got, .. } = &err else {
+                panic!("{name}: {err}")
+            };
+            assert_eq!(got, option, "{name}");
+        }
+        // Nothing was changed by the refused calls.
+        assert_eq!(integ.t(), now, "{name}");
+        integ.advance(2.0, &mut y).unwrap();
+        assert!((y[0] - p.exact(1.0, 2.0)).abs() < 1e-5, "{name}");
+    }
+}
+
+/// y' = -y whose right-hand side fails for good once t passes 0.5.
+#[derive(Clone)]
+struct BrokenSensor {
+    recoverable: bool,
+}
+
+impl OdeSystem for BrokenSensor {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        dy[0] = -y[0];
+        match (t > 0.5, self.recoverable) {
+            (false, _) => Ok(()),
+            (true, true) => Err(CallbackError::Recoverable("sensor out of range".into())),
+            (true, false) => Err(CallbackError::Fatal("sensor lost".into())),
+        }
+    }
+}
+
+/// A failing right-hand side is the same typed error on both backends, and a failed solve
+/// leaves the integrator where it stopped, with the solution there.
+#[test]
+fn a_failing_callback_is_the_same_error_on_both_backends() {
+    for recoverable in [false, true] {
+        let p = BrokenSensor { recoverable };
+        for mut integ in backends(
+            &p,
+            0.0,
+            &[1.0],
+            Tolerances::new(1e-8, 1e-10),
+            StepControl::default(),
+        ) {
+            let name = integ.name();
+            let mut y = [0.0];
+            let err = integ.advance(1.0, &mut y).unwrap_err();
+            let SolverError::Callback { what, t, source } = &err else {
+                panic!("{name}: {err}")
+            };
+            assert_eq!(*what, "right-hand side", "{name}");
+            assert!(*t > 0.5 && *t <= 1.0, "{name}: failed at {t}");
+            match source {
+                CallbackError::Fatal(m) if !recoverable => assert!(m.contains("sensor lost")),
+                CallbackError::Recoverable(m) if recoverable => {
+                    assert!(m.contains("sensor out of range"))
+                }
+                other => panic!("{name}: {other}"),
+            }
+            assert_eq!(err.time(), Some(*t));
+            // Where the integrator stopped: at or before the fault, on the solution.
+            let (ts, ys) = (integ.t(), integ.y()[0]);
+            assert!(ts > 0.0 && ts <= 0.5 + 1e-9, "{name}: stopped at {ts}");
+            assert!((ys - p_exact(ts)).abs() < 1e-6, "{name}: y({ts}) = {ys}");
+        }
+    }
+}
+
+fn p_exact(t: f64) -> f64 {
+    (-t).exp()
+}
+
+/// Out of steps: both backends stop with the solution where they got to, readable.
+#[test]
+fn a_solve_out_of_steps_keeps_the_state_it_reached_on_both_backends() {
+    let p = Decay { lambda: 1.0 };
+    let budget = StepControl {
+        max_steps: Some(5),
+        ..Default::default()
+    };
+    for mut integ in backends(&p, 0.0, &[1.0], Tolerances::new(1e-10, 1e-12), budget) {
+        let name = integ.name();
+        let mut y = [0.0];
+        let err = integ.advance(10.0, &mut y).unwrap_err();
+        let t = integ.t();
+        assert!(t > 0.0 && t < 10.0, "{name}: {err}, t = {t}");
+        assert_eq!(err.time(), Some(t), "{name}: {err}");
+        assert!((integ.y()[0] - p.exact(1.0, t)).abs() < 1e-8, "{name}");
+        assert_eq!(integ.stats().steps, 5, "{name}");
     }
 }
