@@ -1,21 +1,27 @@
 # The two entry points of the README, plus the checks they build on.
 #   make run   - the main job: the default drive, its summary, CSV and plots in out/
-#   make test  - the whole test suite, both feature sets, and the benches compiled
+#   make test  - the whole test suite against the system SUNDIALS (Debian's 6.4.1), against
+#                the SUNDIALS 7.1.1 that sundials-sys vendors, and without SUNDIALS; the
+#                benches compiled, valgrind on both SUNDIALS versions, the analysis check
 # Both install the Debian packages they need first (make deps).
 
 CARGO ?= cargo
 OUT   ?= out
 SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-# Debian's packages for the CVODE backend: SUNDIALS' headers and libraries, libclang for bindgen.
-DEB_PACKAGES := libsundials-dev libclang-dev valgrind
+# The vendored SUNDIALS build has its own target directory, so the two builds do not
+# invalidate each other's artefacts.
+VENDORED_TARGET ?= target/vendored
+# Debian's packages for the CVODE backend: SUNDIALS' headers and libraries, libclang for
+# bindgen, cmake for the vendored SUNDIALS 7 build, valgrind for the memcheck.
+DEB_PACKAGES := libsundials-dev libclang-dev cmake valgrind
 
-.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck memcheck-run fuzz analysis analysis-check
+.PHONY: deps run test test-default test-vendored test-no-sundials bench-build bench memcheck memcheck-run lint fuzz analysis analysis-check
 
 deps:
-	@if [ ! -f /usr/include/sundials/sundials_config.h ] || [ ! -f /usr/include/cvode/cvode.h ] \
+	@if [ ! -f /usr/include/sundials/sundials_config.h ] || [ ! -f /usr/include/cvodes/cvodes.h ] \
 	    || ! ls /usr/lib/llvm-*/lib/libclang.so* /usr/lib/x86_64-linux-gnu/libclang*.so* >/dev/null 2>&1 \
-	    || ! command -v cc >/dev/null || ! command -v valgrind >/dev/null; then \
-	  echo "Installing $(DEB_PACKAGES) (SUNDIALS headers, libclang or valgrind missing)"; \
+	    || ! command -v cc >/dev/null || ! command -v cmake >/dev/null || ! command -v valgrind >/dev/null; then \
+	  echo "Installing $(DEB_PACKAGES) (SUNDIALS headers, libclang, cmake or valgrind missing)"; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $(DEB_PACKAGES) gcc libc6-dev; \
 	fi
@@ -25,17 +31,31 @@ run: deps
 	$(CARGO) run --release --quiet -- simulate --csv $(OUT)/seed.csv --plot $(OUT)/seed.svg
 	@echo "Wrote $(OUT)/seed.csv and $(OUT)/seed.svg"
 
-test: deps test-default test-no-sundials bench-build memcheck-run analysis-check
+test: deps test-default test-vendored test-no-sundials bench-build memcheck-run analysis-check
 
+# Each run announces itself with a "== test run:" line, which .ci/run totals by.
 test-default:
+	@echo "== test run: system SUNDIALS ($$(sed -n 's/^#define SUNDIALS_VERSION "\(.*\)"/\1/p' /usr/include/sundials/sundials_config.h))"
 	$(CARGO) test --release
+
+# SUNDIALS 7.1.1 from the source sundials-sys vendors, built with cmake and linked statically.
+test-vendored:
+	@echo "== test run: vendored SUNDIALS 7.1.1"
+	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) test --release --features sundials-vendored
 
 # The fallback build: no SUNDIALS, RK45 only.
 test-no-sundials:
+	@echo "== test run: no SUNDIALS (RK45 only)"
 	$(CARGO) test --release --no-default-features
 
 bench-build:
 	$(CARGO) bench --no-run
+
+# clippy on the three builds (not part of `make test`: it compiles everything once more).
+lint: deps
+	$(CARGO) clippy --release --all-targets -- -D warnings
+	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) clippy --release --all-targets --features sundials-vendored -- -D warnings
+	$(CARGO) clippy --release --all-targets --no-default-features -- -D warnings
 
 bench: deps
 	$(CARGO) bench
@@ -43,7 +63,7 @@ bench: deps
 memcheck: deps memcheck-run
 
 memcheck-run:
-	scripts/memcheck.sh
+	VENDORED_TARGET=$(VENDORED_TARGET) scripts/memcheck.sh
 
 # docs/ANALYSIS.md and docs/figures/ from evsim's own runs; the check fails if they drifted.
 analysis: deps

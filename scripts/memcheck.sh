@@ -1,16 +1,17 @@
 #!/usr/bin/env bash
-# valgrind memcheck over the CLI on both built-in scenarios, the cvRoberts_dns example and the
-# CVODE test binaries (wrapper error paths, panics through callbacks, drops mid-run).
+# valgrind memcheck over the CLI on both built-in scenarios, the SUNDIALS example ports and the
+# CVODE test binaries (wrapper error paths, panics through callbacks, drops mid-run, every
+# solver option), once against the system SUNDIALS (6.4.1 on Debian 12) and once against the
+# SUNDIALS 7.1.1 that sundials-sys vendors (built in $VENDORED_TARGET, default
+# target/vendored). Pass `system` or `vendored` to run only one.
 # Passes when every run reports "definitely lost: 0 bytes" and no invalid read or write.
-# Takes about a minute on a 2-core machine (release build included when cached).
+# Takes a few minutes on a 2-core machine (the release builds included when cached).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v valgrind >/dev/null || { echo "memcheck: valgrind is not installed (apt-get install valgrind)" >&2; exit 2; }
-
-cargo build --release --quiet --bin evsim --example cv_roberts_dns
-cargo test --release --quiet --no-run --test cvode_errors --test integrators 2>/dev/null
-# The test binaries cargo just built (newest of each name).
-test_bin() { ls -t target/release/deps/"$1"-* | grep -v '\.d$' | head -n 1; }
+system_target=${CARGO_TARGET_DIR:-target}
+vendored_target=${VENDORED_TARGET:-target/vendored}
+versions=${1:-system vendored}
 
 logdir=$(mktemp -d)
 status=0
@@ -34,13 +35,38 @@ check() {
   echo "memcheck: ok    $name ($(grep -E 'definitely lost|All heap blocks' "$log" | head -n 1 | sed 's/^==[0-9]*== *//'))"
 }
 
-check simulate-seed      0 target/release/evsim simulate --scenario seed --csv "$logdir/seed.csv"
-check simulate-full-stop 0 target/release/evsim simulate --scenario full-stop --json
-check simulate-failure   1 target/release/evsim simulate --max-steps 20 --csv "$logdir/fail.csv"
-check bad-input          2 target/release/evsim simulate --rtol 2
-check cv_roberts_dns     0 target/release/examples/cv_roberts_dns
-# Tests run single-threaded under valgrind, the panicking one included.
-check cvode-error-tests  0 "$(test_bin cvode_errors)" --test-threads=1
-check integrator-tests   0 "$(test_bin integrators)" --test-threads=1
+# memcheck_build LABEL TARGET_DIR [CARGO_FEATURE_ARGS...]
+memcheck_build() {
+  local label=$1 target=$2; shift 2
+  local bin="$target/release"
+  echo "memcheck: $label SUNDIALS"
+  CARGO_TARGET_DIR=$target cargo build --release --quiet "$@" --bin evsim \
+    --example cv_roberts_dns --example cv_direct_demo_ls --example cv_adv_diff_bnd
+  CARGO_TARGET_DIR=$target cargo test --release --quiet "$@" --no-run \
+    --test cvode_errors --test cvode_features --test integrators 2>/dev/null
+  # The test binaries cargo just built (newest of each name).
+  test_bin() { ls -t "$bin"/deps/"$1"-* | grep -v '\.d$' | head -n 1; }
+
+  check "$label/simulate-seed"      0 "$bin/evsim" simulate --scenario seed --csv "$logdir/seed.csv"
+  check "$label/simulate-full-stop" 0 "$bin/evsim" simulate --scenario full-stop --json
+  check "$label/simulate-failure"   1 "$bin/evsim" simulate --max-steps 20 --csv "$logdir/fail.csv"
+  check "$label/bad-input"          2 "$bin/evsim" simulate --rtol 2
+  check "$label/cv_roberts_dns"     0 "$bin/examples/cv_roberts_dns"
+  check "$label/cv_direct_demo_ls"  0 "$bin/examples/cv_direct_demo_ls"
+  check "$label/cv_adv_diff_bnd"    0 "$bin/examples/cv_adv_diff_bnd"
+  # Tests run single-threaded under valgrind, the panicking ones included.
+  check "$label/cvode-error-tests"   0 "$(test_bin cvode_errors)" --test-threads=1
+  check "$label/cvode-feature-tests" 0 "$(test_bin cvode_features)" --test-threads=1
+  check "$label/integrator-tests"    0 "$(test_bin integrators)" --test-threads=1
+}
+
+mkdir -p "$logdir/system" "$logdir/vendored"
+for version in $versions; do
+  case $version in
+    system)   memcheck_build system "$system_target" ;;
+    vendored) memcheck_build vendored "$vendored_target" --features sundials-vendored ;;
+    *) echo "memcheck: unknown version '$version' (system or vendored)" >&2; exit 2 ;;
+  esac
+done
 [ $status = 0 ] && echo "memcheck: all runs clean (0 bytes definitely lost, no invalid reads or writes)"
 exit $status
