@@ -984,3 +984,24 @@ fn shared_stats_are_cvodes_counters_plus_the_wrappers_own_evaluations() {
     assert!(theirs.workspace.real > 0 && theirs.workspace.integer > 0);
     assert_eq!(theirs.tol_scale_factor, 1.0);
 }
+
+/// After `advance` CVODE's last internal step usually ends beyond the output time; a stop time
+/// in between cannot be honoured and is refused like one behind t.
+#[test]
+fn a_stop_time_inside_the_last_internal_step_is_refused() {
+    let mut s = Cvode::new(Decay { lambda: 1.0 }, 0.0, &[1.0], &CvodeConfig::default()).unwrap();
+    let mut y = [0.0];
+    let (t, _) = s.advance(1.0, &mut y).unwrap();
+    let tn = s.internal_time();
+    assert!(tn > t, "CVODE stepped past the output time");
+    let err = s.set_stop_time(0.5 * (t + tn)).unwrap_err();
+    let SolverError::InvalidOption { name, .. } = &err else {
+        panic!("{err}")
+    };
+    assert_eq!(name, "stop time");
+    s.set_stop_time(tn + 1.0).unwrap();
+    assert_eq!(
+        s.advance(tn + 2.0, &mut y).unwrap(),
+        (tn + 1.0, StepOutcome::StopTime)
+    );
+}

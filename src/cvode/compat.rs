@@ -83,7 +83,11 @@ unsafe fn text(p: *const c_char) -> String {
 /// `inbox` is the `Inbox` allocation of a live [`Messages`], and no Rust reference into it
 /// exists (Rust touches it only in [`Messages::take`], never during a C call).
 unsafe fn file_message(inbox: *mut c_void, is_warning: bool, function: String, text: String) {
-    // SAFETY: per the contract the pointer is valid and unaliased for the handler's duration.
+    // SAFETY: the handlers run inside C calls, some of which the solver makes through `&self`
+    // (the getters of `stats`, `CVodeGetDky`) while a caller may hold `&problem`: that is why
+    // the inbox is an allocation of its own. This `&mut` covers the inbox alone, never the
+    // callback data with the problem, and no other reference to the inbox exists meanwhile
+    // (per the contract).
     let inbox = unsafe { &mut *inbox.cast::<Inbox>() };
     inbox.file(is_warning, function, text);
 }

@@ -508,6 +508,8 @@ impl<P: OdeSystem> Cvode<P> {
         self.t = tret;
         self.f_now_valid = false;
         let flag = self.check("CVode", flag)?;
+        // Failures CVODE recovered from are not the cause of anything later.
+        self.data.get_mut().callback_error = None;
         let outcome = match flag {
             sys::CV_TSTOP_RETURN => {
                 self.tstop = None;
@@ -788,12 +790,22 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         self.disarm_stop_time()
     }
 
+    /// Never step past `tstop`. It must not lie behind the current time, nor behind the end
+    /// of CVODE's last internal step when that is ahead (after `advance`, or a root).
     fn set_stop_time(&mut self, tstop: f64) -> Result<(), SolverError> {
+        let tn = self.internal_time();
         if !tstop.is_finite() || tstop < self.t {
             return Err(SolverError::invalid(
                 "stop time",
                 tstop,
                 format!("must be finite and >= t = {}", self.t),
+            ));
+        }
+        if tstop < tn {
+            return Err(SolverError::invalid(
+                "stop time",
+                tstop,
+                format!("must be >= {tn}, where CVODE's last internal step ended"),
             ));
         }
         if tstop == self.t {
