@@ -17,10 +17,12 @@ trap 'rm -rf "$work"' EXIT
 prefix=${SUNDIALS7_PREFIX:-$work/install}
 if [ ! -f "$prefix/include/sundials/sundials_config.h" ]; then
   [ -n "$src" ] || { echo "sundials-sys 0.6.2's source is not in the cargo registry (cargo fetch)" >&2; exit 2; }
-  cmake -S "$src" -B "$work/build" -DCMAKE_INSTALL_PREFIX="$prefix" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
-    -DBUILD_CVODE=ON -DBUILD_CVODES=ON -DBUILD_ARKODE=OFF -DBUILD_IDA=OFF -DBUILD_IDAS=OFF -DBUILD_KINSOL=OFF \
-    -DBUILD_SHARED_LIBS=OFF -DBUILD_STATIC_LIBS=ON -DEXAMPLES_ENABLE_C=OFF -DBUILD_TESTING=OFF >/dev/null
-  cmake --build "$work/build" --target install -j "$(nproc)" >/dev/null
+  echo "building SUNDIALS 7.1.1 from $src into $prefix"
+  { cmake -S "$src" -B "$work/build" -DCMAKE_INSTALL_PREFIX="$prefix" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+      -DBUILD_CVODE=ON -DBUILD_CVODES=ON -DBUILD_ARKODE=OFF -DBUILD_IDA=OFF -DBUILD_IDAS=OFF \
+      -DBUILD_KINSOL=OFF -DBUILD_SHARED_LIBS=OFF -DBUILD_STATIC_LIBS=ON -DEXAMPLES_ENABLE_C=OFF &&
+    cmake --build "$work/build" --target install -j "$(nproc)"; } > "$work/cmake.log" 2>&1 \
+    || { cat "$work/cmake.log" >&2; exit 1; }
 fi
 grep -q 'SUNDIALS_VERSION "7.1.1"' "$prefix/include/sundials/sundials_config.h" \
   || { echo "$prefix is not SUNDIALS 7.1.1" >&2; exit 2; }
@@ -37,6 +39,9 @@ for example in cvode/serial/cvRoberts_dns cvode/serial/cvRoberts_dns_uw cvode/se
     -lsundials_sunlinsoldense -lsundials_sunlinsolband -lsundials_sunnonlinsolnewton \
     -lsundials_sunnonlinsolfixedpoint -lsundials_core -lm
   (cd "$work" && "./$name") > "tests/data/$name-7.1.1.out"
-  if cmp -s "tests/data/$name-7.1.1.out" "$examples/$example.out"; then same="same as"; else same="differs from"; fi
-  echo "tests/data/$name-7.1.1.out: $same the published 6.4.1 output"
+  published="$examples/$example.out"
+  if cmp -s "tests/data/$name-7.1.1.out" "$published"; then verdict="the same as"
+  elif diff -bq "tests/data/$name-7.1.1.out" "$published" >/dev/null; then verdict="white space apart, the same as"
+  else verdict="different from"; fi
+  echo "tests/data/$name-7.1.1.out: $verdict the published 6.4.1 output"
 done

@@ -1005,3 +1005,21 @@ fn a_stop_time_inside_the_last_internal_step_is_refused() {
         (tn + 1.0, StepOutcome::StopTime)
     );
 }
+
+/// The wrapper integrates forward only: an output time behind the last step is refused, one
+/// inside it is interpolated, as CVODE's normal mode does.
+#[test]
+fn output_times_behind_the_last_step_are_refused() {
+    let mut s = Cvode::new(Decay { lambda: 1.0 }, 1.0, &[1.0], &CvodeConfig::default()).unwrap();
+    let mut y = [0.0];
+    let err = s.solve(0.5, &mut y, Task::Normal).unwrap_err();
+    assert!(matches!(err, SolverError::TimeOutOfRange { .. }), "{err}");
+    s.solve(2.0, &mut y, Task::Normal).unwrap();
+    let (lo, tn) = (s.last_step_start(), s.internal_time());
+    let inside = 0.5 * (lo + tn);
+    let (t, _) = s.solve(inside, &mut y, Task::Normal).unwrap();
+    assert_eq!(t, inside);
+    assert!((y[0] - (-(inside - 1.0)).exp()).abs() < 1e-5);
+    let err = s.solve(lo - 0.1, &mut y, Task::Normal).unwrap_err();
+    assert!(matches!(err, SolverError::TimeOutOfRange { .. }), "{err}");
+}

@@ -483,6 +483,16 @@ impl<P: OdeSystem> Cvode<P> {
         if !tout.is_finite() {
             return Err(SolverError::invalid("tout", tout, "must be finite"));
         }
+        // Forward only: behind the last step would be a backward integration (or, for
+        // CVODE, an error); inside it `Normal` mode interpolates.
+        let lo = self.last_step_start();
+        if tout < lo {
+            return Err(SolverError::TimeOutOfRange {
+                t: tout,
+                lo,
+                hi: f64::INFINITY,
+            });
+        }
         // A stop time at (or, after a restart, behind) the current time is reached at once;
         // CVODE would reject it before its first step.
         if let Some(ts) = self.tstop

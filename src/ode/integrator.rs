@@ -49,7 +49,8 @@ pub trait Integrator {
     fn set_stop_time(&mut self, tstop: f64) -> Result<(), SolverError>;
     /// Take one internal step.
     fn step(&mut self) -> Result<StepOutcome, SolverError>;
-    /// Step until `tout` (interpolating there) or the stop time, whichever comes first.
+    /// Step until `tout` (interpolating there) or the stop time, whichever comes first, or a
+    /// root the backend locates itself ([`StepOutcome::Events`]; call again to go on).
     /// `y_out` receives the solution at the time returned.
     fn advance(&mut self, tout: f64, y_out: &mut [f64]) -> Result<(f64, StepOutcome), SolverError>;
     /// The `k`-th derivative of the interpolant at `t` inside the last step (`k` = 0 for the
