@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # valgrind memcheck over the CLI on both built-in scenarios, the SUNDIALS example ports and the
 # CVODE test binaries (wrapper error paths, panics through callbacks, drops mid-run, every
-# solver option), once against the system SUNDIALS (6.4.1 on Debian 12) and once against the
-# SUNDIALS 7.1.1 that sundials-sys vendors (built in $VENDORED_TARGET, default
-# target/vendored). Pass `system` or `vendored` to run only one.
+# solver option, quadratures and sensitivities), once against the system SUNDIALS (6.4.1 on
+# Debian 12) and once against the SUNDIALS 7.1.1 that sundials-sys vendors (built in
+# $VENDORED_TARGET, default target/vendored). Pass `system` or `vendored` to run only one.
 # Passes when every run reports "definitely lost: 0 bytes" and no invalid read or write.
 # Takes a few minutes on a 2-core machine (the release builds included when cached).
 set -euo pipefail
@@ -43,7 +43,7 @@ memcheck_build() {
   CARGO_TARGET_DIR=$target cargo build --release --quiet "$@" --bin evsim \
     --example cv_roberts_dns --example cv_direct_demo_ls --example cv_adv_diff_bnd
   CARGO_TARGET_DIR=$target cargo test --release --quiet "$@" --no-run \
-    --test cvode_errors --test cvode_features --test integrators 2>/dev/null
+    --test cvode_errors --test cvode_features --test integrators --test cvodes 2>/dev/null
   # The test binaries cargo just built (newest of each name).
   test_bin() { ls -t "$bin"/deps/"$1"-* | grep -v '\.d$' | head -n 1; }
 
@@ -58,6 +58,9 @@ memcheck_build() {
   check "$label/cvode-error-tests"   0 "$(test_bin cvode_errors)" --test-threads=1
   check "$label/cvode-feature-tests" 0 "$(test_bin cvode_features)" --test-threads=1
   check "$label/integrator-tests"    0 "$(test_bin integrators)" --test-threads=1
+  # Quadratures and forward sensitivities (every corrector, analytic and difference quotients,
+  # restarts, failing and panicking callbacks).
+  check "$label/cvodes-tests"        0 "$(test_bin cvodes)" --test-threads=1
 }
 
 mkdir -p "$logdir/system" "$logdir/vendored"

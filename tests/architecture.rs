@@ -22,6 +22,7 @@ struct Counting {
     rhs: Rc<Cell<u64>>,
     roots: Rc<Cell<u64>>,
     jac: Rc<Cell<u64>>,
+    quadratures: Rc<Cell<u64>>,
 }
 
 impl OdeSystem for Counting {
@@ -68,7 +69,7 @@ impl OdeSystem for Counting {
         self.model.num_quadratures()
     }
     fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
-        self.rhs.set(self.rhs.get() + 1);
+        self.quadratures.set(self.quadratures.get() + 1);
         self.model.quadrature_rhs(t, y, dq)
     }
     fn rhs_with_quadratures(
@@ -150,12 +151,13 @@ fn stats_count_every_model_evaluation_on_every_backend() {
             let backend = options.validate().unwrap();
             let profile = scenario.drive_profile();
             let model = EvModel::new(scenario.params.clone(), scenario.variants, profile).unwrap();
-            let counters: [Rc<Cell<u64>>; 3] = Default::default();
+            let counters: [Rc<Cell<u64>>; 4] = Default::default();
             let system = Counting {
                 model,
                 rhs: counters[0].clone(),
                 roots: counters[1].clone(),
                 jac: counters[2].clone(),
+                quadratures: counters[3].clone(),
             };
             let mut observer = StepCounter::default();
             let run = integrate(
@@ -171,6 +173,11 @@ fn stats_count_every_model_evaluation_on_every_backend() {
             assert_eq!(run.stats.rhs_evals, counters[0].get(), "rhs evals, {label}");
             assert_eq!(run.stats.root_evals, counters[1].get(), "root evals, {label}");
             assert_eq!(run.stats.jac_evals, counters[2].get(), "Jacobian evals, {label}");
+            assert_eq!(
+                run.stats.quadrature_evals,
+                counters[3].get(),
+                "quadrature evals, {label}"
+            );
             assert!(counters[1].get() > 0, "{label}: the brake phase has root functions");
             // One accepted internal step per step view (a step cut short by an event is one
             // too); the restarts and pieces as the driver counts them.

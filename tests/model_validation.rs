@@ -79,7 +79,11 @@ fn constant_stick_matches_the_matrix_exponential() {
 }
 
 /// Energy balance over the whole default drive in the `consistent` variant: the energy the
-/// battery delivers equals the kinetic energy gained plus everything dissipated.
+/// battery delivers equals the kinetic energy gained plus everything dissipated, and the
+/// imbalance shrinks with the tolerance. The four energy books are out of the error test
+/// (`sim::quadrature_control`): on CVODE they are native quadratures, which ride on the
+/// states' BDF steps at the formula's own accuracy for them (1.3e-8 at rtol 1e-10, 2e-10 at
+/// 1e-12, measured); RK45 still integrates them as states, under its error test.
 #[test]
 fn energy_balance_holds_in_the_consistent_variant() {
     let consistent = Scenario::new(ScenarioSpec {
@@ -91,15 +95,22 @@ fn energy_balance_holds_in_the_consistent_variant() {
     }).unwrap();
     for scenario in [consistent, Scenario::full_stop()] {
         for solver in solvers() {
-            let o = run(&scenario, solver, 1e-10).last().unwrap().out;
-            let books = o.kinetic_energy + o.energy_resistance + o.energy_friction + o.energy_brake;
-            let rel = ((o.energy_battery - books) / o.energy_battery).abs();
-            assert!(
-                rel < 1e-8,
-                "{solver} {}: battery {} J vs {books} J, relative {rel:e}",
-                scenario.name,
-                o.energy_battery
-            );
+            let bounds: &[(f64, f64)] = match solver {
+                SolverKind::Cvode => &[(1e-10, 5e-8), (1e-12, 1e-9)],
+                _ => &[(1e-10, 1e-8)],
+            };
+            for &(rtol, bound) in bounds {
+                let o = run(&scenario, solver, rtol).last().unwrap().out;
+                let books =
+                    o.kinetic_energy + o.energy_resistance + o.energy_friction + o.energy_brake;
+                let rel = ((o.energy_battery - books) / o.energy_battery).abs();
+                assert!(
+                    rel < bound,
+                    "{solver} {} rtol {rtol:e}: battery {} J vs {books} J, relative {rel:e}",
+                    scenario.name,
+                    o.energy_battery
+                );
+            }
         }
     }
 }

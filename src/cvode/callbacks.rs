@@ -18,7 +18,7 @@ use std::ptr::NonNull;
 use nalgebra::DMatrixViewMut;
 use sundials_sys as sys;
 
-use crate::ode::{BandMatrixMut, CallbackError, CallbackResult, OdeSystem};
+use crate::ode::{BandMatrixMut, CallbackError, CallbackResult, OdeSystem, ParametricSystem};
 
 /// A problem that chooses CVODE's error weights itself (`CVodeWFtolerances`), instead of
 /// `1 / (rtol·|y_i| + atol_i)`. Enable it with [`super::Cvode::use_error_weights`].
@@ -49,7 +49,11 @@ pub trait Projection: OdeSystem {
 pub(crate) struct CallbackData<P> {
     pub(crate) problem: P,
     pub(crate) n: usize,
+    /// Number of quadratures.
+    pub(crate) nq: usize,
     pub(crate) nroots: usize,
+    /// The forward sensitivities' parameters, when they are on.
+    pub(crate) sens: Option<SensitivityData<P>>,
     /// A panic caught inside a callback, resumed once CVODE has returned.
     pub(crate) panic: Option<Box<dyn Any + Send>>,
     /// The latest callback failure during the current `CVode` call, with the callback's name
@@ -58,9 +62,21 @@ pub(crate) struct CallbackData<P> {
 }
 
 impl<P> CallbackData<P> {
+    /// Give the problem the parameter values CVODES perturbs, if it does (see
+    /// [`sync_parameters`]). 0, or the failure's CVODE code.
+    pub(crate) fn sync(&mut self, t: f64) -> c_int {
+        match &self.sens {
+            Some(sens) if sens.p.is_some() => {
+                let sync = sens.sync;
+                sync(self, t)
+            }
+            _ => 0,
+        }
+    }
+
     /// Run a user callback, catching panics and mapping its result to CVODE's convention
     /// (0 success, > 0 recoverable, < 0 fatal).
-    fn call(
+    pub(crate) fn call(
         &mut self,
         what: &'static str,
         t: f64,
@@ -87,6 +103,60 @@ impl<P> CallbackData<P> {
         self.callback_error = Some((what, t, err));
         code
     }
+}
+
+/// What the sensitivity trampolines need: which parameter each sensitivity is for, and for
+/// difference quotients the parameter array CVODES perturbs.
+pub(crate) struct SensitivityData<P> {
+    /// The problem's parameter index of each sensitivity (CVODES' `plist`).
+    pub(crate) parameters: Vec<usize>,
+    /// The array CVODES perturbs for its difference quotients (`CVodeSetSensParams`' `p`,
+    /// owned by the solver, one value per parameter of the problem), when it takes any.
+    pub(crate) p: Option<NonNull<f64>>,
+    /// The values the problem was last given, one per parameter of the problem.
+    pub(crate) given: Vec<f64>,
+    /// Hands the problem the array's values when they differ from `given`; `P`'s own
+    /// instance of [`sync_parameters`], chosen where `P: ParametricSystem` is known.
+    pub(crate) sync: fn(&mut CallbackData<P>, f64) -> c_int,
+    /// What the quadrature sensitivities' difference quotients need (see
+    /// [`quadrature_sensitivity_dq`]): the CVODE memory (for the error weights), the states'
+    /// rtol, each sensitivity's `pbar`, and centered or forward differences.
+    pub(crate) dq: Option<QuadratureDq>,
+}
+
+/// The settings of [`quadrature_sensitivity_dq`].
+pub(crate) struct QuadratureDq {
+    pub(crate) mem: *mut c_void,
+    pub(crate) rtol: f64,
+    pub(crate) pbar: Vec<f64>,
+    pub(crate) centered: bool,
+}
+
+/// Hand the problem the parameter values CVODES' difference quotients set, when they changed
+/// since the last call. 0, or the failure's CVODE code.
+pub(crate) fn sync_parameters<P: ParametricSystem>(data: &mut CallbackData<P>, t: f64) -> c_int {
+    let Some(sens) = &mut data.sens else {
+        return 0;
+    };
+    let Some(p) = sens.p else {
+        return 0;
+    };
+    let mut changed = false;
+    for (i, given) in sens.given.iter_mut().enumerate() {
+        // SAFETY: `p` points to `given.len()` doubles owned by the solver for as long as the
+        // CVODE memory lives; CVODES writes them only between callbacks, never while this
+        // runs, and no Rust reference to them exists.
+        let value = unsafe { p.as_ptr().add(i).read() };
+        if value.to_bits() != given.to_bits() {
+            *given = value;
+            changed = true;
+        }
+    }
+    if !changed {
+        return 0;
+    }
+    let values = sens.given.clone();
+    data.call("parameters", t, |p| p.set_parameters(&values))
 }
 
 /// Owns the callback data behind a stable heap address that CVODE holds as `user_data`.
@@ -163,16 +233,302 @@ pub(crate) unsafe extern "C" fn rhs<P: OdeSystem>(
         (data, values(y, n), values_mut(ydot, n))
     };
     let flag = data.call("right-hand side", t, |p| p.rhs(t, y, ydot));
+    finite_or_recoverable(data, flag, "right-hand side", t, "derivative dy", ydot)
+}
+
+/// `CVQuadRhsFn` for problem `P`: the quadratures' integrands.
+pub(crate) unsafe extern "C" fn quadrature_rhs<P: OdeSystem>(
+    t: f64,
+    y: sys::N_Vector,
+    yq_dot: sys::N_Vector,
+    user_data: *mut c_void,
+) -> c_int {
+    // SAFETY: CVODES passes our user data, the states (length n) and the quadratures'
+    // derivative (length nq), distinct vectors valid for the duration of this call.
+    let (data, y, dq) = unsafe {
+        let data = data::<P>(user_data);
+        let (n, nq) = (data.n, data.nq);
+        (data, values(y, n), values_mut(yq_dot, nq))
+    };
+    let flag = data.call("quadrature integrands", t, |p| p.quadrature_rhs(t, y, dq));
+    finite_or_recoverable(data, flag, "quadrature integrands", t, "dQ", dq)
+}
+
+/// A non-finite derivative poisons every later step: ask for a smaller step, and let CVODE
+/// give up with a clear flag if that does not help.
+fn finite_or_recoverable<P>(
+    data: &mut CallbackData<P>,
+    flag: c_int,
+    what: &'static str,
+    t: f64,
+    name: &str,
+    out: &[f64],
+) -> c_int {
     if flag == 0
-        && let Some(i) = ydot.iter().position(|v| !v.is_finite())
+        && let Some(i) = out.iter().position(|v| !v.is_finite())
     {
-        // A non-finite derivative poisons every later step; ask for a smaller step, and let
-        // CVODE give up with a clear flag if that does not help.
-        let err =
-            CallbackError::Recoverable(format!("non-finite derivative dy[{i}]/dt = {}", ydot[i]));
-        return data.fail("right-hand side", t, err);
+        let err = CallbackError::Recoverable(format!("non-finite {name}[{i}]/dt = {}", out[i]));
+        return data.fail(what, t, err);
     }
     flag
+}
+
+/// `CVRhsFn` for problem `P` with sensitivities by difference quotients: the parameter
+/// values CVODES perturbs go to the problem first.
+pub(crate) unsafe extern "C" fn rhs_synced<P: ParametricSystem>(
+    t: f64,
+    y: sys::N_Vector,
+    ydot: sys::N_Vector,
+    user_data: *mut c_void,
+) -> c_int {
+    {
+        // SAFETY: as in `rhs`; this borrow ends before `rhs` takes its own.
+        let data = unsafe { data::<P>(user_data) };
+        let flag = data.sync(t);
+        if flag != 0 {
+            return flag;
+        }
+    }
+    // SAFETY: the same arguments CVODE passed us.
+    unsafe { rhs::<P>(t, y, ydot, user_data) }
+}
+
+/// `CVQuadRhsFn` for problem `P` with sensitivities by difference quotients.
+pub(crate) unsafe extern "C" fn quadrature_rhs_synced<P: ParametricSystem>(
+    t: f64,
+    y: sys::N_Vector,
+    yq_dot: sys::N_Vector,
+    user_data: *mut c_void,
+) -> c_int {
+    {
+        // SAFETY: as in `quadrature_rhs`; this borrow ends before it takes its own.
+        let data = unsafe { data::<P>(user_data) };
+        let flag = data.sync(t);
+        if flag != 0 {
+            return flag;
+        }
+    }
+    // SAFETY: the same arguments CVODES passed us.
+    unsafe { quadrature_rhs::<P>(t, y, yq_dot, user_data) }
+}
+
+/// `CVSensRhs1Fn` for problem `P`: the right-hand side of sensitivity `i_s`.
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe extern "C" fn sensitivity_rhs<P: ParametricSystem>(
+    _ns: c_int,
+    t: f64,
+    y: sys::N_Vector,
+    ydot: sys::N_Vector,
+    i_s: c_int,
+    ys: sys::N_Vector,
+    ys_dot: sys::N_Vector,
+    user_data: *mut c_void,
+    _tmp1: sys::N_Vector,
+    _tmp2: sys::N_Vector,
+) -> c_int {
+    // SAFETY: CVODES passes our user data, the states, f there, sensitivity `i_s` and its
+    // derivative: distinct serial vectors of length n, valid for the duration of this call.
+    let (data, y, fy, s, ds) = unsafe {
+        let data = data::<P>(user_data);
+        let n = data.n;
+        (
+            data,
+            values(y, n),
+            values(ydot, n),
+            values(ys, n),
+            values_mut(ys_dot, n),
+        )
+    };
+    let Some(j) = parameter_of(data, i_s) else {
+        let err = CallbackError::Fatal(format!("no sensitivity {i_s}"));
+        return data.fail("sensitivity right-hand side", t, err);
+    };
+    let flag = data.call("sensitivity right-hand side", t, |p| {
+        p.sensitivity_rhs(t, y, fy, j, s, ds)
+    });
+    finite_or_recoverable(data, flag, "sensitivity right-hand side", t, "ds", ds)
+}
+
+/// `CVQuadSensRhsFn` for problem `P`: the quadratures' sensitivity integrands, every
+/// sensitivity at once.
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe extern "C" fn quadrature_sensitivity_rhs<P: ParametricSystem>(
+    ns: c_int,
+    t: f64,
+    y: sys::N_Vector,
+    ys: *mut sys::N_Vector,
+    yq_dot: sys::N_Vector,
+    yqs_dot: *mut sys::N_Vector,
+    user_data: *mut c_void,
+    _tmp: sys::N_Vector,
+    _tmp_q: sys::N_Vector,
+) -> c_int {
+    // SAFETY: CVODES passes our user data, the states (length n), g there (length nq), and
+    // arrays of `ns` sensitivities (length n) and their quadratures' derivatives (length
+    // nq), all distinct and valid for the duration of this call.
+    let (data, y, gy) = unsafe {
+        let data = data::<P>(user_data);
+        let (n, nq) = (data.n, data.nq);
+        (data, values(y, n), values(yq_dot, nq))
+    };
+    let (n, nq) = (data.n, data.nq);
+    for i_s in 0..ns.max(0) {
+        let Some(j) = parameter_of(data, i_s) else {
+            let err = CallbackError::Fatal(format!("no sensitivity {i_s}"));
+            return data.fail("quadrature sensitivity integrands", t, err);
+        };
+        // SAFETY: `i_s < ns`, so both array entries are live vectors (see above).
+        let (s, dsq) = unsafe {
+            (
+                values(*ys.add(i_s as usize), n),
+                values_mut(*yqs_dot.add(i_s as usize), nq),
+            )
+        };
+        let flag = data.call("quadrature sensitivity integrands", t, |p| {
+            p.quadrature_sensitivity_rhs(t, y, gy, j, s, dsq)
+        });
+        let flag = finite_or_recoverable(
+            data,
+            flag,
+            "quadrature sensitivity integrands",
+            t,
+            "dsQ",
+            dsq,
+        );
+        if flag != 0 {
+            return flag;
+        }
+    }
+    0
+}
+
+/// `CVQuadSensRhsFn` for problem `P` by difference quotients of the quadratures' integrands
+/// along each sensitivity: `(g(y + Δ s_j, p + Δ e_j) − g(y − Δ s_j, p − Δ e_j)) / 2Δ` (or the
+/// forward difference), with CVODES' own increment `Δ = min(pbar_j √max(rtol, ε),
+/// 1 / max(‖s_j‖_WRMS, 1 / (pbar_j √max(rtol, ε))))` — CVODES' `cvQuadSensRhs1InternalDQ`
+/// computed here, because CVODES 6.4.1 and 7.1.1 cannot use their own: `cvQuadSensNls` calls
+/// it with the user data where it expects the CVODE memory, and crashes.
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe extern "C" fn quadrature_sensitivity_dq<P: ParametricSystem>(
+    ns: c_int,
+    t: f64,
+    y: sys::N_Vector,
+    ys: *mut sys::N_Vector,
+    yq_dot: sys::N_Vector,
+    yqs_dot: *mut sys::N_Vector,
+    user_data: *mut c_void,
+    tmp: sys::N_Vector,
+    tmp_q: sys::N_Vector,
+) -> c_int {
+    // SAFETY: as in `quadrature_sensitivity_rhs`; `tmp` (length n) and `tmp_q` (length nq)
+    // are CVODES' work vectors, distinct from the others, ours for the duration of the call.
+    let (data, y, gy, g_minus) = unsafe {
+        let data = data::<P>(user_data);
+        let (n, nq) = (data.n, data.nq);
+        (
+            data,
+            values(y, n),
+            values(yq_dot, nq),
+            values_mut(tmp_q, nq),
+        )
+    };
+    let (n, nq) = (data.n, data.nq);
+    let Some(sens) = &data.sens else {
+        return data.fail(
+            "quadrature sensitivity integrands",
+            t,
+            CallbackError::Fatal("no sensitivities".into()),
+        );
+    };
+    let Some(dq) = &sens.dq else {
+        return data.fail(
+            "quadrature sensitivity integrands",
+            t,
+            CallbackError::Fatal("no difference-quotient settings".into()),
+        );
+    };
+    let (mem, rtol, centered) = (dq.mem, dq.rtol, dq.centered);
+    let pbar = dq.pbar.clone();
+    let nominal = sens.given.clone();
+    let parameters = sens.parameters.clone();
+    let delta = rtol.max(f64::EPSILON).sqrt();
+    for i_s in 0..(ns.max(0) as usize).min(parameters.len()) {
+        // SAFETY: `i_s < ns`, so both array entries are live vectors (see above).
+        let (s, dsq) = unsafe { (values(*ys.add(i_s), n), values_mut(*yqs_dot.add(i_s), nq)) };
+        // The error weights into `tmp` first; it then holds the perturbed state.
+        // SAFETY: valid CVODE memory (the solver's, alive while it calls us) and a serial
+        // vector of length n that no Rust reference points into yet; the getter copies
+        // CVODES' weights and calls no callback.
+        unsafe { sys::CVodeGetErrWeights(mem, tmp) };
+        // SAFETY: `tmp` is ours for this call (see above), and this is its only view.
+        let work = unsafe { values_mut(tmp, n) };
+        let norm = (s
+            .iter()
+            .zip(work.iter())
+            .map(|(a, w)| (a * w) * (a * w))
+            .sum::<f64>()
+            / n as f64)
+            .sqrt();
+        let (j, pb) = (parameters[i_s], pbar[i_s]);
+        let delta_p = pb * delta;
+        let delta_y = pb / (norm * pb).max(1.0 / delta);
+        let step = delta_p.min(delta_y);
+        let mut p = nominal.clone();
+        let mut evaluate = |data: &mut CallbackData<P>, h: f64, out: &mut [f64]| {
+            for (w, (yk, sk)) in work.iter_mut().zip(y.iter().zip(s)) {
+                *w = yk + h * sk;
+            }
+            p[j] = nominal[j] + h;
+            let y_h: &[f64] = work;
+            let flag = data.call("quadrature sensitivity integrands", t, |prob| {
+                prob.set_parameters(&p)?;
+                prob.quadrature_rhs(t, y_h, out)
+            });
+            finite_or_recoverable(
+                data,
+                flag,
+                "quadrature sensitivity integrands",
+                t,
+                "dQ",
+                out,
+            )
+        };
+        let flag = if centered {
+            let flag = evaluate(data, step, dsq);
+            if flag != 0 {
+                flag
+            } else {
+                evaluate(data, -step, g_minus)
+            }
+        } else {
+            evaluate(data, step, dsq)
+        };
+        let restored = data.call("parameters", t, |prob| prob.set_parameters(&nominal));
+        if flag != 0 {
+            return flag;
+        }
+        if restored != 0 {
+            return restored;
+        }
+        if centered {
+            for (d, m) in dsq.iter_mut().zip(g_minus.iter()) {
+                *d = (*d - m) / (2.0 * step);
+            }
+        } else {
+            for (d, g) in dsq.iter_mut().zip(gy) {
+                *d = (*d - g) / step;
+            }
+        }
+    }
+    0
+}
+
+/// The problem's parameter behind sensitivity `i_s`.
+fn parameter_of<P>(data: &CallbackData<P>, i_s: c_int) -> Option<usize> {
+    let sens = data.sens.as_ref()?;
+    usize::try_from(i_s)
+        .ok()
+        .and_then(|i| sens.parameters.get(i).copied())
 }
 
 /// `CVLsJacFn` for problem `P` with a dense matrix.

@@ -1,7 +1,7 @@
 //! What a [`super::Cvode`] is built with: method, tolerances, linear and nonlinear solvers,
 //! constraints and limits. Every option maps to one CVODE call, named in its docs.
 
-use crate::ode::{Direction, SolverError, StepControl, Tolerances};
+use crate::ode::{Direction, QuadratureControl, SolverError, StepControl, Tolerances};
 
 /// Linear multistep method.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -234,12 +234,29 @@ pub struct CvodeConfig {
     pub native_roots: bool,
     /// Direction filter per root function (with `native_roots`); `None` takes both.
     pub root_directions: Option<Vec<Direction>>,
+    /// The quadratures' error control ([`crate::ode::OdeSystem::num_quadratures`];
+    /// `CVodeSetQuadErrCon`, `CVodeQuadSStolerances`/`SVtolerances` with the states' rtol):
+    /// by default out of the error test.
+    pub quadratures: QuadratureControl,
 }
 
 impl CvodeConfig {
-    /// Check every option against a problem of dimension `n` with `nroots` root functions.
-    pub(crate) fn validate(&self, n: usize, nroots: usize) -> Result<(), SolverError> {
+    /// Check every option against a problem of dimension `n` with `nroots` root functions
+    /// and `nq` quadratures.
+    pub(crate) fn validate(&self, n: usize, nroots: usize, nq: usize) -> Result<(), SolverError> {
         self.tolerances.validate(n)?;
+        self.quadratures.validate(nq)?;
+        if self.tolerances.rtol == 0.0
+            && let QuadratureControl::On(atol) = &self.quadratures
+            && let Some(i) = (0..nq).find(|&i| atol.get(i) == 0.0)
+        {
+            return Err(SolverError::invalid(
+                format!("quadrature atol[{i}]"),
+                0,
+                "must be > 0 when rtol = 0",
+            ));
+        }
+
         self.step.validate()?;
         self.limits.validate()?;
         let order_limit = match self.method {

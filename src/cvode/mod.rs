@@ -45,6 +45,7 @@ mod callbacks;
 mod compat;
 mod config;
 mod raw;
+mod sensitivity;
 mod stats;
 
 use std::cell::UnsafeCell;
@@ -56,7 +57,8 @@ use sundials_sys as sys;
 
 use crate::ode::events::Event;
 use crate::ode::{
-    AbsTol, BackendFailure, CallbackError, Integrator, OdeSystem, SolverError, Stats, StepOutcome,
+    AbsTol, BackendFailure, CallbackError, Integrator, OdeSystem, QuadratureControl, SolverError,
+    Stats, StepOutcome,
 };
 use callbacks::{CallbackData, DataBox};
 use compat::{MAX_WARNINGS, Messages};
@@ -69,7 +71,11 @@ pub use config::{
     Constraint, CvodeConfig, IterationLimits, JacobianSource, LinearSolverKind, Method,
     NonlinearSolverKind, ProjectionOptions,
 };
-pub use stats::{CvodeStats, LinearSolverStats, Workspace};
+pub use sensitivity::{
+    DifferenceQuotients, SensitivityConfig, SensitivityMethod, SensitivityOutput, SensitivityRhs,
+    SensitivityTolerances,
+};
+pub use stats::{CvodeStats, LinearSolverStats, QuadratureStats, SensitivityStats, Workspace};
 
 /// CVODE's stepping mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -118,19 +124,27 @@ pub enum Outcome {
 /// ```
 pub struct Cvode<P: OdeSystem> {
     // Fields drop top to bottom, and the order is the teardown order SUNDIALS needs: the
-    // CVODE memory refers to the solvers, the matrix, the vectors and the callback data, the
-    // solvers to the matrix, every object to the context, and the context to the message
-    // channels (its error handler and logger write there).
+    // CVODE memory refers to the solvers, the matrix, the vectors, the parameter array of the
+    // sensitivities and the callback data, the solvers to the matrix, every object to the
+    // context, and the context to the message channels (its error handler and logger write
+    // there).
     mem: CvodeMem,
     _nonlinear_solver: Option<NonlinearSolver>,
     _linear_solver: Option<LinearSolver>,
     _matrix: Option<Matrix>,
+    /// Forward sensitivities, when enabled (`sensitivity.rs`).
+    sens: Option<sensitivity::Sensitivities>,
+    /// Quadratures, when the problem has any.
+    quad: Option<Quadratures>,
     y: NVector,
     /// Output vector of `CVodeGetDky`, written through `&self` (see `dense`).
     scratch: UnsafeCell<NVector>,
     ctx: Context,
     messages: Messages,
     data: DataBox<P>,
+    /// The states followed by the quadratures at the current point, when there are
+    /// quadratures ([`Integrator::y`]); empty otherwise.
+    full: Vec<f64>,
     /// f(t, y) at the current point once [`Integrator::derivative`] evaluated it.
     f_now: Vec<f64>,
     f_now_valid: bool,
@@ -151,9 +165,47 @@ pub struct Cvode<P: OdeSystem> {
     tstop_in_cvode: bool,
 }
 
+/// The quadratures' vectors.
+struct Quadratures {
+    /// The quadratures at the current point (`CVodeGetQuad`'s output).
+    yq: NVector,
+    /// Output vector of `CVodeGetQuadDky`, written through `&self` (see `dense`).
+    scratch: UnsafeCell<NVector>,
+}
+
+/// The trampolines a solver registers for the right-hand side and the quadratures: the plain
+/// ones, or (with sensitivities by difference quotients) ones that first hand the problem
+/// the parameter values CVODES perturbs.
+#[derive(Clone, Copy)]
+struct Trampolines {
+    rhs: RhsFn,
+    quadratures: RhsFn,
+}
+
+type RhsFn = unsafe extern "C" fn(f64, sys::N_Vector, sys::N_Vector, *mut c_void) -> c_int;
+
+/// Absolute tolerance standing for "out of the error test" for a quadrature CVODES has in its
+/// error test (an infinite one would make CVODES' weight 0·∞ where the quadrature is ∞).
+const UNCONTROLLED_ATOL: f64 = 1e300;
+
 impl<P: OdeSystem> Cvode<P> {
-    /// Create and configure a solver for `problem` from `(t0, y0)`.
+    /// Create and configure a solver for `problem` from `(t0, y0)`; `y0` holds the states
+    /// followed by the quadratures ([`OdeSystem::total_dim`] values).
     pub fn new(problem: P, t0: f64, y0: &[f64], config: &CvodeConfig) -> Result<Self, SolverError> {
+        let trampolines = Trampolines {
+            rhs: callbacks::rhs::<P>,
+            quadratures: callbacks::quadrature_rhs::<P>,
+        };
+        Cvode::build(problem, t0, y0, config, trampolines)
+    }
+
+    fn build(
+        problem: P,
+        t0: f64,
+        y0: &[f64],
+        config: &CvodeConfig,
+        trampolines: Trampolines,
+    ) -> Result<Self, SolverError> {
         let n = problem.dim();
         if n == 0 {
             return Err(SolverError::invalid(
@@ -162,13 +214,14 @@ impl<P: OdeSystem> Cvode<P> {
                 "the problem has no states",
             ));
         }
-        check_state(n, t0, y0)?;
+        let nq = problem.num_quadratures();
+        check_state(n + nq, t0, y0)?;
         let nroots = if config.native_roots {
             problem.num_roots()
         } else {
             0
         };
-        config.validate(n, nroots)?;
+        config.validate(n, nroots, nq)?;
         let newton = config.nonlinear_solver == NonlinearSolverKind::Newton;
         let analytic = config.jacobian == JacobianSource::Analytic;
         let jacobian: Option<JacFn> = match config.linear_solver {
@@ -190,8 +243,16 @@ impl<P: OdeSystem> Cvode<P> {
         let mut messages = Messages::new();
         let ctx = Context::new()?;
         messages.attach_to_context(&ctx)?;
-        let y = NVector::from_slice(y0, &ctx)?;
+        let y = NVector::from_slice(&y0[..n], &ctx)?;
         let scratch = NVector::new(n, &ctx)?;
+        let quad = if nq > 0 {
+            Some(Quadratures {
+                yq: NVector::from_slice(&y0[n..], &ctx)?,
+                scratch: UnsafeCell::new(NVector::new(nq, &ctx)?),
+            })
+        } else {
+            None
+        };
         let (matrix, linear_solver) = match (newton, config.linear_solver) {
             (true, LinearSolverKind::Dense) => {
                 let a = Matrix::dense(n, &ctx)?;
@@ -219,7 +280,9 @@ impl<P: OdeSystem> Cvode<P> {
         let data = DataBox::new(CallbackData {
             problem,
             n,
+            nq,
             nroots,
+            sens: None,
             panic: None,
             callback_error: None,
         });
@@ -228,11 +291,14 @@ impl<P: OdeSystem> Cvode<P> {
             _nonlinear_solver: nonlinear_solver,
             _linear_solver: linear_solver,
             _matrix: matrix,
+            sens: None,
+            quad,
             y,
             scratch: UnsafeCell::new(scratch),
             ctx,
             messages,
             data,
+            full: if nq > 0 { y0.to_vec() } else { Vec::new() },
             f_now: vec![0.0; n],
             f_now_valid: false,
             extra_rhs_evals: 0,
@@ -246,7 +312,7 @@ impl<P: OdeSystem> Cvode<P> {
             tstop: None,
             tstop_in_cvode: false,
         };
-        solver.configure(config, t0, jacobian)?;
+        solver.configure(config, t0, jacobian, trampolines)?;
         Ok(solver)
     }
 
@@ -256,6 +322,7 @@ impl<P: OdeSystem> Cvode<P> {
         config: &CvodeConfig,
         t0: f64,
         jacobian: Option<JacFn>,
+        trampolines: Trampolines,
     ) -> Result<(), SolverError> {
         let m = self.mem.as_raw();
         let ud = self.data.ptr();
@@ -264,7 +331,7 @@ impl<P: OdeSystem> Cvode<P> {
         // SAFETY: valid memory, the RHS trampoline for this `P`, and `y`, a live serial vector
         // of length n, which CVodeInit copies.
         self.check("CVodeInit", unsafe {
-            sys::CVodeInit(m, Some(callbacks::rhs::<P>), t0, self.y.as_raw())
+            sys::CVodeInit(m, Some(trampolines.rhs), t0, self.y.as_raw())
         })?;
         // SAFETY: valid memory; `ud` stays valid until the memory is freed (field order).
         self.check("CVodeSetUserData", unsafe { sys::CVodeSetUserData(m, ud) })?;
@@ -284,6 +351,13 @@ impl<P: OdeSystem> Cvode<P> {
                     sys::CVodeSVtolerances(m, rtol, abstol.as_raw())
                 })?;
             }
+        }
+        if let Some(quad) = &self.quad {
+            // SAFETY: valid memory, the quadrature trampoline for this `P` (it reads `nq`
+            // from the callback data), and a live vector of length nq, which CVODES copies.
+            let flag = unsafe { sys::CVodeQuadInit(m, Some(trampolines.quadratures), quad.yq.as_raw()) };
+            self.check("CVodeQuadInit", flag)?;
+            self.set_quadrature_control(&config.quadratures, rtol)?;
         }
         if let Some(nls) = &self._nonlinear_solver {
             // SAFETY: valid memory and solver; the solver outlives the memory (field order).
@@ -323,6 +397,50 @@ impl<P: OdeSystem> Cvode<P> {
             self.set_stop_time(tstop)?;
         }
         Ok(())
+    }
+
+    /// The quadratures' error control (`CVodeSetQuadErrCon`) and tolerances
+    /// (`CVodeQuadSStolerances`/`SVtolerances`, the states' `rtol`). A component whose
+    /// absolute tolerance is infinite stays out of the error test through a huge finite one;
+    /// with none in the test the error control is off. The tolerances are set either way:
+    /// CVODES derives the quadrature sensitivities' tolerances from them.
+    fn set_quadrature_control(
+        &mut self,
+        control: &QuadratureControl,
+        rtol: f64,
+    ) -> Result<(), SolverError> {
+        let m = self.mem.as_raw();
+        let nq = self.data.get().nq;
+        let on = (0..nq).any(|i| control.controls(i));
+        let finite = |a: f64| if a.is_finite() { a } else { UNCONTROLLED_ATOL };
+        match control {
+            QuadratureControl::Off => {
+                // SAFETY: valid memory with quadratures; plain values.
+                self.check("CVodeQuadSStolerances", unsafe {
+                    sys::CVodeQuadSStolerances(m, rtol, UNCONTROLLED_ATOL)
+                })?;
+            }
+            QuadratureControl::On(AbsTol::Scalar(a)) => {
+                // SAFETY: as above.
+                self.check("CVodeQuadSStolerances", unsafe {
+                    sys::CVodeQuadSStolerances(m, rtol, finite(*a))
+                })?;
+            }
+            QuadratureControl::On(AbsTol::Vector(v)) => {
+                let atol: Vec<f64> = v.iter().map(|a| finite(*a)).collect();
+                let abstol = NVector::from_slice(&atol, &self.ctx)?;
+                // SAFETY: valid memory with quadratures and a live vector of length nq, which
+                // CVODES copies.
+                self.check("CVodeQuadSVtolerances", unsafe {
+                    sys::CVodeQuadSVtolerances(m, rtol, abstol.as_raw())
+                })?;
+            }
+        }
+        // SAFETY: valid memory with quadratures; a plain value.
+        self.check("CVodeSetQuadErrCon", unsafe {
+            sys::CVodeSetQuadErrCon(m, c_int::from(on))
+        })
+        .map(drop)
     }
 
     /// The plain-value options: step control, order, iteration limits.
@@ -455,7 +573,7 @@ impl<P: OdeSystem> Cvode<P> {
     }
 
     /// Advance: to `tout` (`Task::Normal`) or by one internal step (`Task::OneStep`).
-    /// `y_out` receives the solution at the returned time.
+    /// `y_out` receives the solution at the returned time: the states, then the quadratures.
     ///
     /// On failure, [`Integrator::t`] and [`Integrator::y`] are where CVODE stopped (the last
     /// successful step), as C's `CVode` hands them back.
@@ -465,16 +583,16 @@ impl<P: OdeSystem> Cvode<P> {
         y_out: &mut [f64],
         task: Task,
     ) -> Result<(f64, Outcome), SolverError> {
-        let n = self.data.get().n;
-        if y_out.len() != n {
+        let total = self.data.get().n + self.data.get().nq;
+        if y_out.len() != total {
             return Err(SolverError::invalid(
                 "y_out",
                 format!("{} values", y_out.len()),
-                format!("needs {n}"),
+                format!("needs {total} (the states, then the quadratures)"),
             ));
         }
         let result = self.solve_in_place(tout, task);
-        y_out.copy_from_slice(self.y.as_slice());
+        y_out.copy_from_slice(Integrator::y(self));
         result
     }
 
@@ -517,6 +635,10 @@ impl<P: OdeSystem> Cvode<P> {
         // On failure CVODE returns tn and the solution there: keep both readable.
         self.t = tret;
         self.f_now_valid = false;
+        if self.sens.is_some() {
+            self.restore_parameters()?;
+        }
+        self.fetch_quadratures_and_sensitivities();
         let flag = self.check("CVode", flag)?;
         // Failures CVODE recovered from are not the cause of anything later.
         self.data.get_mut().callback_error = None;
@@ -536,6 +658,108 @@ impl<P: OdeSystem> Cvode<P> {
             _ => Outcome::Reached,
         };
         Ok((tret, outcome))
+    }
+
+    /// The quadratures and sensitivities at the time CVODE returned, into `full` and the
+    /// sensitivities' matrix. Before CVODE's first step since the (re)start they are the
+    /// initial values, already there (CVODES' history arrays hold nothing to interpolate yet).
+    fn fetch_quadratures_and_sensitivities(&mut self) {
+        if self.quad.is_none() && self.sens.is_none() {
+            return;
+        }
+        let m = self.mem.as_raw();
+        let mut nst: c_long = 0;
+        // SAFETY: valid memory; the getter only reads it.
+        unsafe { sys::CVodeGetNumSteps(m, &mut nst) };
+        if nst == 0 {
+            return;
+        }
+        if let Some(quad) = &mut self.quad {
+            let n = self.data.get().n;
+            let mut tret = self.t;
+            // SAFETY: valid memory with quadratures and a live vector of length nq; at least
+            // one step was taken, so the interpolant exists at the time last returned.
+            unsafe { sys::CVodeGetQuad(m, &mut tret, quad.yq.as_raw()) };
+            self.full[..n].copy_from_slice(self.y.as_slice());
+            self.full[n..].copy_from_slice(quad.yq.as_slice());
+        }
+        if let Some(sens) = &mut self.sens {
+            sens.fetch(&self.mem);
+        }
+    }
+
+    /// Restart at `(t0, y0)` with the sensitivities `s0` (when they are on): CVodeReInit,
+    /// then the quadratures', the sensitivities' and the quadrature sensitivities' ReInit.
+    pub(crate) fn restart(
+        &mut self,
+        t0: f64,
+        y0: &[f64],
+        s0: Option<&[f64]>,
+    ) -> Result<(), SolverError> {
+        let (n, nq) = (self.data.get().n, self.data.get().nq);
+        check_state(n + nq, t0, y0)?;
+        if let (Some(sens), Some(s0)) = (&self.sens, s0) {
+            sens.check_initial(s0)?;
+        }
+        self.y.as_mut_slice().copy_from_slice(&y0[..n]);
+        let m = self.mem.as_raw();
+        // SAFETY: valid memory and vector; CVodeReInit copies y0 and calls no callback.
+        self.check("CVodeReInit", unsafe {
+            sys::CVodeReInit(m, t0, self.y.as_raw())
+        })?;
+        if let Some(quad) = &mut self.quad {
+            quad.yq.as_mut_slice().copy_from_slice(&y0[n..]);
+            self.full.copy_from_slice(y0);
+            // SAFETY: valid memory with quadratures; CVODES copies the vector of length nq.
+            let flag = unsafe { sys::CVodeQuadReInit(m, quad.yq.as_raw()) };
+            self.check("CVodeQuadReInit", flag)?;
+        }
+        if let (Some(sens), Some(s0)) = (&mut self.sens, s0) {
+            sens.set_now(s0);
+            if let Err((function, flag)) = sens.reinit(&self.mem) {
+                return self.check(function, flag).map(drop);
+            }
+        }
+        self.t = t0;
+        self.t_start = t0;
+        self.f_now_valid = false;
+        self.extra_rhs_evals = 0;
+        // CVodeReInit keeps a stop time armed; a restart has no memory of the past.
+        self.disarm_stop_time()
+    }
+
+    /// CVodeGetDky's own range test for `(t, k)`, made here so that CVODE never reports an
+    /// error (harmless to the problem, the handler writes only the message inbox) for a time
+    /// the caller got wrong.
+    pub(crate) fn check_dense_time(&self, t: f64, k: usize) -> Result<(), SolverError> {
+        let (mut tcur, mut hu) = (self.t, 0.0);
+        // SAFETY: valid memory; the getters only read it.
+        unsafe {
+            sys::CVodeGetCurrentTime(self.mem.as_raw(), &mut tcur);
+            sys::CVodeGetLastStep(self.mem.as_raw(), &mut hu);
+        }
+        let fuzz = 100.0 * f64::EPSILON * (tcur.abs() + hu.abs());
+        let (lo, hi) = (tcur - hu.abs() - fuzz, tcur + fuzz);
+        if !(t >= lo && t <= hi) || k > 5 {
+            return Err(self.out_of_range(t));
+        }
+        Ok(())
+    }
+
+    pub(crate) fn out_of_range(&self, t: f64) -> SolverError {
+        SolverError::TimeOutOfRange {
+            t,
+            lo: self.last_step_start(),
+            hi: self.t,
+        }
+    }
+
+    /// The quadratures at the current point.
+    pub fn quadratures(&self) -> &[f64] {
+        match &self.quad {
+            Some(_) => &self.full[self.data.get().n..],
+            None => &[],
+        }
     }
 
     /// Forget the stop time, in CVODE too.
@@ -579,12 +803,12 @@ impl<P: OdeSystem> Cvode<P> {
 
     /// Every counter CVODE keeps, since the last (re)initialisation.
     pub fn cvode_stats(&self) -> CvodeStats {
-        CvodeStats::read(
-            &self.mem,
-            self.nonlinear_solver,
-            self.linear_solver,
-            self.projection,
-        )
+        let modules = stats::Modules {
+            projection: self.projection,
+            quadratures: self.quad.is_some(),
+            sensitivities: self.sens.as_ref().map(|s| (s.ism(), s.count())),
+        };
+        CvodeStats::read(&self.mem, self.nonlinear_solver, self.linear_solver, modules)
     }
 
     /// CVODE's internal time `tn`: the end of the last internal step, which in `Normal` mode
@@ -716,7 +940,19 @@ impl<P: Projection> Cvode<P> {
 }
 
 /// CVODE flags that name a user callback as the cause.
-const CALLBACK_FLAGS: [c_int; 9] = [
+const CALLBACK_FLAGS: [c_int; 21] = [
+    sys::CV_QRHSFUNC_FAIL,
+    sys::CV_FIRST_QRHSFUNC_ERR,
+    sys::CV_REPTD_QRHSFUNC_ERR,
+    sys::CV_UNREC_QRHSFUNC_ERR,
+    sys::CV_SRHSFUNC_FAIL,
+    sys::CV_FIRST_SRHSFUNC_ERR,
+    sys::CV_REPTD_SRHSFUNC_ERR,
+    sys::CV_UNREC_SRHSFUNC_ERR,
+    sys::CV_QSRHSFUNC_FAIL,
+    sys::CV_FIRST_QSRHSFUNC_ERR,
+    sys::CV_REPTD_QSRHSFUNC_ERR,
+    sys::CV_UNREC_QSRHSFUNC_ERR,
     sys::CV_LSETUP_FAIL,
     sys::CV_LSOLVE_FAIL,
     sys::CV_RHSFUNC_FAIL,
@@ -781,24 +1017,48 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         self.t
     }
 
+    /// The states, then the quadratures.
     fn y(&self) -> &[f64] {
-        self.y.as_slice()
+        if self.quad.is_some() {
+            &self.full
+        } else {
+            self.y.as_slice()
+        }
     }
 
+    /// Restart at `(t0, y0)` (states, then quadratures). Forward sensitivities carry over:
+    /// they restart from their values at `t0`, which must then be the current time or lie
+    /// inside the last step ([`Cvode::reinit_with_sensitivities`] sets them explicitly).
     fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
-        check_state(self.data.get().n, t0, y0)?;
-        self.y.as_mut_slice().copy_from_slice(y0);
-        // SAFETY: valid memory and vector; CVodeReInit copies y0 and calls no callback.
-        self.check("CVodeReInit", unsafe {
-            sys::CVodeReInit(self.mem.as_raw(), t0, self.y.as_raw())
-        })?;
-        self.t = t0;
-        self.t_start = t0;
-        self.f_now_valid = false;
-        self.extra_rhs_evals = 0;
-        // CVodeReInit keeps a stop time armed; a restart has no memory of the past.
-        self.disarm_stop_time()
+        let carried = match &self.sens {
+            Some(sens) => {
+                let mut s0 = vec![0.0; sens.len()];
+                sensitivity::SensitivityOutput::sensitivities(&*self, t0, &mut s0).map_err(
+                    |_| {
+                        SolverError::invalid(
+                            "reinit time",
+                            t0,
+                            format!(
+                                "must lie in the last step [{}, {}] to carry the sensitivities over (or use reinit_with_sensitivities)",
+                                self.last_step_start(),
+                                self.t
+                            ),
+                        )
+                    },
+                )?;
+                Some(s0)
+            }
+            None => None,
+        };
+        self.restart(t0, y0, carried.as_deref())
     }
+
+    fn sensitivity_output(&self) -> Option<&dyn crate::ode::SensitivityOutput> {
+        self.sens
+            .as_ref()
+            .map(|_| self as &dyn crate::ode::SensitivityOutput)
+    }
+
 
     /// Never step past `tstop`. It must not lie behind the current time, nor behind the end
     /// of CVODE's last internal step when that is ahead (after `advance`, or a root).
@@ -862,28 +1122,13 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         })
     }
 
+    /// The states, then the quadratures.
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
-        if out.len() != self.data.get().n {
+        let (n, nq) = (self.data.get().n, self.data.get().nq);
+        if out.len() != n + nq {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
-        // CVodeGetDky's own range test, made here so that CVODE never reports an error (which
-        // is harmless to the problem, the handler writes only the message inbox) for a time
-        // the caller got wrong.
-        let (mut tcur, mut hu) = (self.t, 0.0);
-        // SAFETY: valid memory; the getters only read it.
-        unsafe {
-            sys::CVodeGetCurrentTime(self.mem.as_raw(), &mut tcur);
-            sys::CVodeGetLastStep(self.mem.as_raw(), &mut hu);
-        }
-        let fuzz = 100.0 * f64::EPSILON * (tcur.abs() + hu.abs());
-        let (lo, hi) = (tcur - hu.abs() - fuzz, tcur + fuzz);
-        if !(t >= lo && t <= hi) || k > 5 {
-            return Err(SolverError::TimeOutOfRange {
-                t,
-                lo: self.last_step_start(),
-                hi: self.t,
-            });
-        }
+        self.check_dense_time(t, k)?;
         // SAFETY: `scratch` is private to this method: no reference into its data outlives a
         // call, and `Cvode` is not `Sync`, so no other call runs concurrently.
         let scratch = unsafe { &*self.scratch.get() };
@@ -891,13 +1136,22 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         // (checked above), and CVodeGetDky calls no user callback.
         let flag = unsafe { sys::CVodeGetDky(self.mem.as_raw(), t, k as c_int, scratch.as_raw()) };
         if flag < 0 {
-            return Err(SolverError::TimeOutOfRange {
-                t,
-                lo: self.last_step_start(),
-                hi: self.t,
-            });
+            return Err(self.out_of_range(t));
         }
-        out.copy_from_slice(scratch.as_slice());
+        out[..n].copy_from_slice(scratch.as_slice());
+        if let Some(quad) = &self.quad {
+            // SAFETY: as for `scratch`.
+            let scratch = unsafe { &*quad.scratch.get() };
+            // SAFETY: valid memory with quadratures and a scratch vector of length nq; `t`
+            // and `k` in range; CVodeGetQuadDky calls no user callback.
+            let flag = unsafe {
+                sys::CVodeGetQuadDky(self.mem.as_raw(), t, k as c_int, scratch.as_raw())
+            };
+            if flag < 0 {
+                return Err(self.out_of_range(t));
+            }
+            out[n..].copy_from_slice(scratch.as_slice());
+        }
         Ok(())
     }
 
@@ -939,6 +1193,7 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
             steps: s.steps,
             error_test_failures: s.error_test_failures,
             rhs_evals: s.rhs_evals + self.extra_rhs_evals,
+            quadrature_evals: s.quadratures.map_or(0, |q| q.rhs_evals),
             ls_rhs_evals: s.ls_rhs_evals,
             jac_evals: s.jac_evals,
             ls_setups: s.ls_setups,

@@ -144,6 +144,100 @@ impl Drop for NVector {
     }
 }
 
+/// `count` serial vectors of `len` doubles each (`N_VCloneVectorArray`), owning them: the
+/// sensitivities' arrays CVODES takes as `N_Vector *`.
+pub(crate) struct NVectorArray {
+    raw: NonNull<sys::N_Vector>,
+    count: c_int,
+    len: usize,
+}
+
+impl NVectorArray {
+    /// `count` (≥ 1) vectors shaped like `template`, zeroed.
+    pub(crate) fn new(count: usize, template: &NVector) -> Result<Self, SolverError> {
+        let count = c_int::try_from(count)
+            .ok()
+            .filter(|c| *c > 0)
+            .ok_or_else(|| {
+                SolverError::invalid("vector array", count, "needs 1..=2^31-1 vectors")
+            })?;
+        // SAFETY: the template is a live serial vector; N_VCloneVectorArray returns `count`
+        // new vectors of its length, or NULL (freeing what it made) on failure.
+        let raw = unsafe { sys::N_VCloneVectorArray(count, template.as_raw()) };
+        let raw = NonNull::new(raw).ok_or_else(|| allocation_failure("N_VCloneVectorArray"))?;
+        let mut array = NVectorArray {
+            raw,
+            count,
+            len: template.len,
+        };
+        for k in 0..array.count() {
+            array.vector_mut(k).fill(0.0);
+        }
+        Ok(array)
+    }
+
+    pub(crate) fn count(&self) -> usize {
+        self.count as usize
+    }
+
+    pub(crate) fn as_raw(&self) -> *mut sys::N_Vector {
+        self.raw.as_ptr()
+    }
+
+    /// Vector `k` (< count).
+    pub(crate) fn vector(&self, k: usize) -> &[f64] {
+        assert!(k < self.count(), "vector {k} of {}", self.count);
+        // SAFETY: `k` is in range, so the entry is a live serial vector of `len` doubles
+        // owned by this array; the shared borrow of self prevents mutation from Rust, and
+        // CVODES writes the vectors only during calls that take `&mut` of the owner.
+        unsafe {
+            let v = *self.raw.as_ptr().add(k);
+            std::slice::from_raw_parts(sys::N_VGetArrayPointer(v), self.len)
+        }
+    }
+
+    /// Vector `k` (< count), writable.
+    pub(crate) fn vector_mut(&mut self, k: usize) -> &mut [f64] {
+        assert!(k < self.count(), "vector {k} of {}", self.count);
+        // SAFETY: as in `vector`, with exclusive access through `&mut self`.
+        unsafe {
+            let v = *self.raw.as_ptr().add(k);
+            std::slice::from_raw_parts_mut(sys::N_VGetArrayPointer(v), self.len)
+        }
+    }
+}
+
+impl Drop for NVectorArray {
+    fn drop(&mut self) {
+        // SAFETY: created by N_VCloneVectorArray with `count` vectors, destroyed once (each
+        // vector and the array), after the CVODE memory that copied from it.
+        unsafe { sys::N_VDestroyVectorArray(self.raw.as_ptr(), self.count) };
+    }
+}
+
+/// An array of doubles at a stable address that C code may read and write: the parameter
+/// array CVODES perturbs for its difference quotients. Rust reads it only through the raw
+/// pointer ([`super::callbacks::sync_parameters`]), never while C runs.
+pub(crate) struct ParameterArray(NonNull<[f64]>);
+
+impl ParameterArray {
+    pub(crate) fn new(values: &[f64]) -> Self {
+        ParameterArray(NonNull::from(Box::leak(values.to_vec().into_boxed_slice())))
+    }
+
+    pub(crate) fn as_ptr(&self) -> NonNull<f64> {
+        self.0.cast()
+    }
+}
+
+impl Drop for ParameterArray {
+    fn drop(&mut self) {
+        // SAFETY: allocated by Box::leak in `new`, freed once, after the CVODE memory that
+        // points at it (field order in `Cvode`).
+        drop(unsafe { Box::from_raw(self.0.as_ptr()) });
+    }
+}
+
 /// A length or bandwidth as SUNDIALS' `sunindextype` (i64, checked by build.rs).
 fn index(value: usize) -> Result<i64, SolverError> {
     i64::try_from(value).map_err(|_| SolverError::invalid("dimension", value, "too large"))

@@ -96,6 +96,53 @@ pub struct CvodeStats {
     pub workspace: Workspace,
     /// The linear solver's workspace (none for fixed-point iteration).
     pub linear_solver_workspace: Option<Workspace>,
+    /// Quadrature counters, when the problem has quadratures.
+    pub quadratures: Option<QuadratureStats>,
+    /// Forward sensitivity counters, when sensitivities are on.
+    pub sensitivities: Option<SensitivityStats>,
+    /// The quadratures' sensitivity counters, when both are on.
+    pub quadrature_sensitivities: Option<QuadratureStats>,
+}
+
+/// Counters of the quadratures (or of their sensitivities): `CVodeGetQuadStats`,
+/// `CVodeGetQuadSensStats`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct QuadratureStats {
+    /// Integrand evaluations (`nfQe`, `nfQSe`).
+    pub rhs_evals: u64,
+    /// Error-test failures caused by them (`netfQ`, `netfQS`).
+    pub error_test_failures: u64,
+}
+
+/// Counters of the forward sensitivities: `CVodeGetSensStats` and the staggered
+/// correctors' getters.
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize)]
+pub struct SensitivityStats {
+    /// Sensitivity right-hand-side evaluations, one per sensitivity (`nfSe`, "Sens fn
+    /// evals").
+    pub rhs_evals: u64,
+    /// Right-hand-side evaluations of the difference quotients (`nfeS`, "Sens RHS fn
+    /// evals").
+    pub dq_rhs_evals: u64,
+    /// Error-test failures caused by the sensitivities (`netfS`).
+    pub error_test_failures: u64,
+    /// Linear solver setups caused by them (`nsetupsS`).
+    pub ls_setups: u64,
+    /// The staggered correctors' iterations, convergence failures and step failures
+    /// (`nniS`, `nnfS`, `ncfnS`); none for the simultaneous corrector.
+    pub staggered: Option<(u64, u64, u64)>,
+    /// The staggered-1 corrector's iterations, convergence failures and step failures per
+    /// sensitivity.
+    pub staggered1: Option<Vec<(u64, u64, u64)>>,
+}
+
+/// Which optional CVODES modules are on, so that only their getters are called.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct Modules {
+    pub(crate) projection: bool,
+    pub(crate) quadratures: bool,
+    /// The sensitivity method's `ism` and the number of sensitivities.
+    pub(crate) sensitivities: Option<(c_int, usize)>,
 }
 
 fn count(v: c_long) -> u64 {
@@ -109,8 +156,9 @@ impl CvodeStats {
         mem: &CvodeMem,
         nonlinear: NonlinearSolverKind,
         linear: LinearSolverKind,
-        projection: bool,
+        modules: Modules,
     ) -> CvodeStats {
+        let projection = modules.projection;
         let m = mem.as_raw();
         let linear_solver = match (nonlinear, linear) {
             (NonlinearSolverKind::FixedPoint { .. }, _) => LinearSolverStats::None,
@@ -173,7 +221,33 @@ impl CvodeStats {
             }
         }
         let [nje, nfeq, npe, nps, nli, ncfl, njts, njt] = ls.map(count);
+        let quadratures = modules.quadratures.then(|| {
+            let (mut nfqe, mut netfq) = (0, 0);
+            // SAFETY: valid memory with quadratures; the getter only writes its outputs.
+            unsafe { sys::CVodeGetQuadStats(m, &mut nfqe, &mut netfq) };
+            QuadratureStats {
+                rhs_evals: count(nfqe),
+                error_test_failures: count(netfq),
+            }
+        });
+        let sensitivities = modules
+            .sensitivities
+            .map(|(ism, ns)| read_sensitivity_stats(mem, ism, ns));
+        let quadrature_sensitivities = (modules.quadratures && modules.sensitivities.is_some())
+            .then(|| {
+                let (mut nfqse, mut netfqs) = (0, 0);
+                // SAFETY: valid memory with quadrature sensitivities; the getter only writes
+                // its outputs.
+                unsafe { sys::CVodeGetQuadSensStats(m, &mut nfqse, &mut netfqs) };
+                QuadratureStats {
+                    rhs_evals: count(nfqse),
+                    error_test_failures: count(netfqs),
+                }
+            });
         CvodeStats {
+            quadratures,
+            sensitivities,
+            quadrature_sensitivities,
             current_time: tcur,
             steps: count(nst),
             error_test_failures: count(netf),
@@ -211,6 +285,48 @@ impl CvodeStats {
                 },
             ),
         }
+    }
+}
+
+/// The sensitivity counters of a solver with `ns` sensitivities corrected by method `ism`.
+fn read_sensitivity_stats(mem: &CvodeMem, ism: c_int, ns: usize) -> SensitivityStats {
+    let m = mem.as_raw();
+    let (mut nfse, mut nfes, mut netfs, mut nsetups) = (0, 0, 0, 0);
+    // SAFETY: valid memory with sensitivities; the getter only writes its outputs.
+    unsafe { sys::CVodeGetSensStats(m, &mut nfse, &mut nfes, &mut netfs, &mut nsetups) };
+    let staggered = (ism != sys::CV_SIMULTANEOUS).then(|| {
+        let (mut nnis, mut nnfs, mut ncfns) = (0, 0, 0);
+        // SAFETY: valid memory with a staggered corrector; the getters only write outputs.
+        unsafe {
+            sys::CVodeGetSensNonlinSolvStats(m, &mut nnis, &mut nnfs);
+            sys::CVodeGetNumStepSensSolveFails(m, &mut ncfns);
+        }
+        (count(nnis), count(nnfs), count(ncfns))
+    });
+    let staggered1 = (ism == sys::CV_STAGGERED1).then(|| {
+        let (mut iters, mut fails, mut step_fails) = (
+            vec![0 as c_long; ns],
+            vec![0 as c_long; ns],
+            vec![0 as c_long; ns],
+        );
+        // SAFETY: valid memory with the staggered-1 corrector; each array has room for the
+        // Ns counters the getter writes.
+        unsafe {
+            sys::CVodeGetStgrSensNumNonlinSolvIters(m, iters.as_mut_ptr());
+            sys::CVodeGetStgrSensNumNonlinSolvConvFails(m, fails.as_mut_ptr());
+            sys::CVodeGetNumStepStgrSensSolveFails(m, step_fails.as_mut_ptr());
+        }
+        (0..ns)
+            .map(|k| (count(iters[k]), count(fails[k]), count(step_fails[k])))
+            .collect()
+    });
+    SensitivityStats {
+        rhs_evals: count(nfse),
+        dq_rhs_evals: count(nfes),
+        error_test_failures: count(netfs),
+        ls_setups: count(nsetups),
+        staggered,
+        staggered1,
     }
 }
 
@@ -304,6 +420,39 @@ impl fmt::Display for CvodeStats {
         if let Some((evals, fails)) = self.projection {
             write!(f, "\n{:<29}= {evals}", "Projection fn evals")?;
             write!(f, "\n{:<29}= {fails}", "Projection fails")?;
+        }
+        let line = |f: &mut fmt::Formatter<'_>, label: &str, v: &dyn fmt::Display| {
+            write!(f, "\n{label:<29}= {v}")
+        };
+        if let Some(q) = &self.quadratures {
+            line(f, "Quad fn evals", &q.rhs_evals)?;
+            line(f, "Quad error test fails", &q.error_test_failures)?;
+        }
+        if let Some(s) = &self.sensitivities {
+            line(f, "Sens fn evals", &s.rhs_evals)?;
+            line(f, "Sens RHS fn evals", &s.dq_rhs_evals)?;
+            line(f, "Sens error test fails", &s.error_test_failures)?;
+            if let Some((iters, fails, step_fails)) = s.staggered {
+                line(f, "Sens NLS iters", &iters)?;
+                line(f, "Sens NLS fails", &fails)?;
+                line(f, "Sens NLS step fails", &step_fails)?;
+            }
+            if let Some(per) = &s.staggered1 {
+                let join = |pick: fn(&(u64, u64, u64)) -> u64| {
+                    per.iter()
+                        .map(|c| pick(c).to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                };
+                line(f, "Sens stgr1 NLS iters", &join(|c| c.0))?;
+                line(f, "Sens stgr1 NLS fails", &join(|c| c.1))?;
+                line(f, "Sens stgr1 NLS step fails", &join(|c| c.2))?;
+            }
+            line(f, "Sens LS setups", &s.ls_setups)?;
+        }
+        if let Some(q) = &self.quadrature_sensitivities {
+            line(f, "QuadSens fn evals", &q.rhs_evals)?;
+            line(f, "QuadSens error test fails", &q.error_test_failures)?;
         }
         Ok(())
     }

@@ -9,7 +9,7 @@ use serde::Serialize;
 
 use super::events::Event;
 use super::hybrid::{EventAction, HybridSystem};
-use super::{CallbackResult, Direction, OdeSystem};
+use super::{CallbackResult, Direction, OdeSystem, ParametricSystem};
 
 /// How many times each function of a system was evaluated.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
@@ -27,6 +27,13 @@ pub struct Evaluations {
     pub quadratures: u64,
     /// Quadrature Jacobians ∂g/∂y.
     pub quadrature_jacobian: u64,
+    /// Analytic sensitivity right-hand sides, one per parameter and point (difference
+    /// quotients count as right-hand sides).
+    pub sensitivity_rhs: u64,
+    /// Analytic quadrature sensitivity integrands, one per parameter and point (with the
+    /// states' sensitivities, when the quadratures are presented as states, they count as one
+    /// `sensitivity_rhs`).
+    pub quadrature_sensitivity_rhs: u64,
 }
 
 /// A system whose evaluations are counted.
@@ -195,6 +202,58 @@ impl<S: OdeSystem> OdeSystem for Counted<S> {
     ) -> CallbackResult {
         self.counts.quadrature_jacobian += 1;
         self.inner.quadrature_jacobian(t, y, jac)
+    }
+}
+
+impl<S: ParametricSystem> ParametricSystem for Counted<S> {
+    fn num_parameters(&self) -> usize {
+        self.inner.num_parameters()
+    }
+    fn parameters(&self, p: &mut [f64]) {
+        self.inner.parameters(p)
+    }
+    fn set_parameters(&mut self, p: &[f64]) -> CallbackResult {
+        self.inner.set_parameters(p)
+    }
+    fn has_sensitivity_rhs(&self) -> bool {
+        self.inner.has_sensitivity_rhs()
+            && (self.split().is_none() || self.inner.has_quadrature_sensitivity_rhs())
+    }
+    fn sensitivity_rhs(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        j: usize,
+        s: &[f64],
+        ds: &mut [f64],
+    ) -> CallbackResult {
+        self.counts.sensitivity_rhs += 1;
+        match self.split() {
+            Some(n) => {
+                let (dsy, dsq) = ds.split_at_mut(n);
+                self.inner
+                    .sensitivity_rhs(t, &y[..n], &fy[..n], j, &s[..n], dsy)?;
+                self.inner
+                    .quadrature_sensitivity_rhs(t, &y[..n], &fy[n..], j, &s[..n], dsq)
+            }
+            None => self.inner.sensitivity_rhs(t, y, fy, j, s, ds),
+        }
+    }
+    fn has_quadrature_sensitivity_rhs(&self) -> bool {
+        self.inner.has_quadrature_sensitivity_rhs()
+    }
+    fn quadrature_sensitivity_rhs(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        gy: &[f64],
+        j: usize,
+        s: &[f64],
+        dsq: &mut [f64],
+    ) -> CallbackResult {
+        self.counts.quadrature_sensitivity_rhs += 1;
+        self.inner.quadrature_sensitivity_rhs(t, y, gy, j, s, dsq)
     }
 }
 

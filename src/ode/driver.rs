@@ -81,6 +81,7 @@ where
             y: integ.y(),
             f: None,
             system: integ.problem().inner(),
+            sensitivities: integ.sensitivity_output(),
         };
         for o in observers.iter_mut() {
             o.failed(&at, error);
@@ -90,6 +91,7 @@ where
     stats.restarts = driver.restarts;
     let counts = integ.problem().counts();
     stats.rhs_evals = counts.rhs;
+    stats.quadrature_evals = counts.quadratures;
     stats.jac_evals = counts.jacobian;
     stats.root_evals = counts.roots;
     result
@@ -145,6 +147,7 @@ impl Driver {
                 y: &self.y,
                 f,
                 system: integ.problem().inner(),
+                sensitivities: integ.sensitivity_output(),
             };
             for o in observers.iter_mut() {
                 o.piece_start(&at)?;
@@ -156,6 +159,7 @@ impl Driver {
                     y: &self.y,
                     f: None,
                     system: integ.problem().inner(),
+                    sensitivities: integ.sensitivity_output(),
                 };
                 for o in observers.iter_mut() {
                     o.finish(&at)?;
@@ -169,6 +173,7 @@ impl Driver {
                 y: &self.y,
                 f: None,
                 system: integ.problem().inner(),
+                sensitivities: integ.sensitivity_output(),
             };
             for o in observers.iter_mut() {
                 o.piece_end(&at)?;
@@ -181,6 +186,7 @@ impl Driver {
             y: &self.y,
             f: None,
             system: integ.problem().inner(),
+            sensitivities: integ.sensitivity_output(),
         };
         for o in observers.iter_mut() {
             o.finish(&at)?;
@@ -226,6 +232,7 @@ impl Driver {
                     y: &self.y,
                     f: None,
                     system: integ.problem().inner(),
+                    sensitivities: integ.sensitivity_output(),
                     dense: &*integ,
                     cut_by_event: true,
                 };
@@ -238,6 +245,7 @@ impl Driver {
                     y: &self.y,
                     events: &events,
                     system: integ.problem().inner(),
+                    sensitivities: integ.sensitivity_output(),
                 };
                 for o in observers.iter_mut() {
                     o.events(&at)?;
@@ -261,6 +269,7 @@ impl Driver {
                             y: &self.y,
                             f,
                             system: integ.problem().inner(),
+                            sensitivities: integ.sensitivity_output(),
                         };
                         for o in observers.iter_mut() {
                             o.restart(&at)?;
@@ -281,6 +290,7 @@ impl Driver {
                 y: integ.y(),
                 f,
                 system: integ.problem().inner(),
+                sensitivities: integ.sensitivity_output(),
                 dense: &*integ,
                 cut_by_event: false,
             };

@@ -1,7 +1,7 @@
 //! The backend interface: what every integrator (CVODE, RK45, …) offers the driver.
 
 use super::events::Event;
-use super::{OdeSystem, SolverError, Stats};
+use super::{OdeSystem, SensitivityOutput, SolverError, Stats};
 
 /// How a call to [`Integrator::step`] or [`Integrator::advance`] ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -62,4 +62,10 @@ pub trait Integrator {
     fn last_step_start(&self) -> f64;
     /// Counters since the last (re)initialisation.
     fn stats(&self) -> Stats;
+    /// The forward sensitivities the backend integrates beside the solution, if any (CVODES
+    /// configured with them); `None` by default. [`Integrator::reinit`] carries them over
+    /// unchanged.
+    fn sensitivity_output(&self) -> Option<&dyn SensitivityOutput> {
+        None
+    }
 }

@@ -14,6 +14,9 @@
 //!   starts, restarts and adds up counters. [`Observer`]s (`observer.rs`) see its steps,
 //!   events and restarts and produce every output; [`Counted`] (`counting.rs`) counts every
 //!   model evaluation.
+//! - [`ParametricSystem`] and [`SensitivityOutput`] (`sensitivity.rs`) add forward
+//!   sensitivities: a problem's parameters, and the matrix ∂y/∂p a backend that integrates it
+//!   (CVODES) hands the observers through the same views.
 //! - [`Tolerances`], [`StepControl`], [`Stats`] and [`SolverError`] are shared by all.
 
 mod band;
@@ -26,6 +29,7 @@ pub mod hybrid;
 mod integrator;
 pub mod observer;
 mod quadrature;
+pub mod sensitivity;
 mod stats;
 mod system;
 mod tolerances;
@@ -38,6 +42,7 @@ pub use error::{BackendFailure, SolverError};
 pub use hybrid::{EventAction, HybridSystem};
 pub use observer::{DenseOutput, EventView, Observer, PointView, StepView};
 pub use quadrature::QuadratureControl;
+pub use sensitivity::{ParametricSystem, SensitivityOutput};
 pub use integrator::{Integrator, StepOutcome};
 pub use stats::Stats;
 pub use system::{CallbackError, CallbackResult, Direction, JacobianSource, OdeSystem};

@@ -2,8 +2,8 @@
 //! event log, peaks, books — is an [`Observer`] of the driver's steps, events and restarts.
 //! A new output is a new observer, not an edit of the driver's loop.
 
-use super::SolverError;
 use super::events::Event;
+use super::{SensitivityOutput, SolverError};
 
 /// The integrator's interpolant over its last step.
 pub trait DenseOutput {
@@ -30,6 +30,9 @@ pub struct PointView<'a, S> {
     pub f: Option<&'a [f64]>,
     /// The system, in the mode that holds at this point.
     pub system: &'a S,
+    /// The forward sensitivities at `t` (through [`SensitivityOutput::sensitivities`]), when
+    /// the backend integrates them; `None` otherwise.
+    pub sensitivities: Option<&'a dyn SensitivityOutput>,
 }
 
 /// One accepted step, or the part of it up to an event.
@@ -49,6 +52,9 @@ pub struct StepView<'a, S> {
     pub system: &'a S,
     /// The interpolant, valid on `[t_start, t]`.
     pub dense: &'a dyn DenseOutput,
+    /// The forward sensitivities and their interpolant on `[t_start, t]`, when the backend
+    /// integrates them; `None` otherwise.
+    pub sensitivities: Option<&'a dyn SensitivityOutput>,
     /// Whether an event at `t` cut the step short (the event's own view follows).
     pub cut_by_event: bool,
 }
@@ -65,6 +71,8 @@ pub struct EventView<'a, S> {
     pub events: &'a [Event],
     /// The system, still in the mode before the event.
     pub system: &'a S,
+    /// The forward sensitivities at `t`, when the backend integrates them.
+    pub sensitivities: Option<&'a dyn SensitivityOutput>,
 }
 
 /// Watches a run. Every method has a default that does nothing, so an observer implements

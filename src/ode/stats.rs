@@ -14,6 +14,10 @@ pub struct Stats {
     pub error_test_failures: u64,
     /// Right-hand-side evaluations by the integrator.
     pub rhs_evals: u64,
+    /// Evaluations of the quadratures' integrands alone, by a backend that integrates them
+    /// natively (CVODES calls them once per step; with `f` in one call they count as
+    /// `rhs_evals`).
+    pub quadrature_evals: u64,
     /// Right-hand-side evaluations for difference-quotient Jacobians (CVODE).
     pub ls_rhs_evals: u64,
     /// Jacobian evaluations (CVODE).
@@ -54,6 +58,7 @@ impl Stats {
         self.steps += later.steps;
         self.error_test_failures += later.error_test_failures;
         self.rhs_evals += later.rhs_evals;
+        self.quadrature_evals += later.quadrature_evals;
         self.ls_rhs_evals += later.ls_rhs_evals;
         self.jac_evals += later.jac_evals;
         self.ls_setups += later.ls_setups;
@@ -80,6 +85,9 @@ impl fmt::Display for Stats {
             self.error_test_failures
         )?;
         writeln!(f, "RHS fn evals                 = {}", self.rhs_evals)?;
+        if self.quadrature_evals > 0 {
+            writeln!(f, "Quad fn evals                = {}", self.quadrature_evals)?;
+        }
         writeln!(f, "LS RHS fn evals              = {}", self.ls_rhs_evals)?;
         writeln!(f, "Jac fn evals                 = {}", self.jac_evals)?;
         writeln!(f, "LS setups                    = {}", self.ls_setups)?;

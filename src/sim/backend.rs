@@ -9,8 +9,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::ode::{
-    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, OdeSystem, SolverError,
-    Stats, StepControl, Tolerances, driver,
+    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, OdeSystem, QuadratureControl,
+    SolverError, Stats, StepControl, Tolerances, driver,
 };
 use crate::rk45::{Rk45, Rk45Config};
 use crate::rodas::{Rodas, RodasConfig};
@@ -266,6 +266,20 @@ impl BackendConfig {
         }
     }
 
+    /// The same configuration with `control` as the error control of the system's
+    /// quadratures, on the backends that integrate them natively (CVODE). RK45 and Rodas
+    /// integrate quadratures as states, under their error test, and ignore it.
+    pub fn with_quadratures(mut self, control: QuadratureControl) -> Self {
+        match &mut self {
+            #[cfg(feature = "sundials")]
+            BackendConfig::Cvode(c) => c.quadratures = control,
+            BackendConfig::Rk45(_) | BackendConfig::Rodas(_) => {
+                let _ = control;
+            }
+        }
+        self
+    }
+
     /// Which backend.
     pub fn kind(&self) -> SolverKind {
         match self {
@@ -303,25 +317,33 @@ pub fn integrate<S: HybridSystem>(
     let t0 = *system.schedule().first().ok_or_else(|| {
         SolverError::invalid("schedule", "(empty)", "needs a start and an end")
     })?;
-    // Neither backend has native quadratures yet: they integrate them as states.
-    // No backend has native quadratures yet: they integrate them as states.
-    let system = Counted::with_quadratures_as_states(system);
-    let n = system.dim();
-    if y0.len() != n {
+    let total = system.total_dim();
+    if y0.len() != total {
         return Err(SolverError::invalid(
             "y0",
             format!("{} values", y0.len()),
-            format!("needs {n}"),
+            format!("needs {total} (the states, then the quadratures)"),
         ));
     }
     match config {
-        BackendConfig::Rk45(c) => with_fixed_size!(n, y0, |y| Rk45::new_fixed(system, t0, y, c),
-            Rk45::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers))),
-        BackendConfig::Rodas(c) => with_fixed_size!(n, y0, |y| Rodas::new_fixed(system, t0, y, c),
-            Rodas::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers))),
+        // RK45 and Rodas have no native quadratures yet: they integrate them as states.
+        BackendConfig::Rk45(c) => {
+            let system = Counted::with_quadratures_as_states(system);
+            let n = system.dim();
+            with_fixed_size!(n, y0, |y| Rk45::new_fixed(system, t0, y, c),
+                Rk45::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers)))
+        }
+        BackendConfig::Rodas(c) => {
+            let system = Counted::with_quadratures_as_states(system);
+            let n = system.dim();
+            with_fixed_size!(n, y0, |y| Rodas::new_fixed(system, t0, y, c),
+                Rodas::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers)))
+        }
+        // CVODES integrates the quadratures natively (CVodeQuadInit), outside its Newton
+        // system, under the error control the configuration names.
         #[cfg(feature = "sundials")]
         BackendConfig::Cvode(c) => {
-            let integ = crate::cvode::Cvode::new(system, t0, y0, c)?;
+            let integ = crate::cvode::Cvode::new(Counted::new(system), t0, y0, c)?;
             Ok(run_on(integ, options, observers))
         }
     }
