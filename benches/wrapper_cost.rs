@@ -1,6 +1,9 @@
 //! What the Rust path costs over plain C: the seed drive through evsim (safe CVODE wrapper,
 //! shared event engine, simulation driver) against the same drive written in C against the
-//! same SUNDIALS (`benches/c-baseline/c/ev_seed.c`), in one criterion run.
+//! same SUNDIALS, in one criterion run: `plain-c-quadratures` integrates the 2 dynamic states
+//! with the distance and the six books as CVODES quadratures, as evsim does
+//! (`benches/c-baseline/c/ev_seed_quad.c`); `plain-c-9-states` integrates all nine as states,
+//! as evsim did before issue 14 (`ev_seed.c`).
 
 use std::hint::black_box;
 use std::time::Duration;
@@ -22,27 +25,47 @@ fn wrapper_cost(c: &mut Criterion) {
             rtol,
             ..SimOptions::default()
         };
-        // Both must do the same work: same final state to the tolerance, same step counts
-        // within a few percent (the event engines differ: CVODE's own vs evsim's).
+        // All three must do the same work: the same final state to the tolerance. The
+        // quadrature run and evsim the same steps within a few percent (the event engines
+        // differ: CVODE's own vs evsim's).
         let rust = simulate(&scenario, &options).expect("rust drive");
-        let c_run = evsim_c_baseline::seed_drive(rtol, options.output_step).expect("C drive");
+        let c9 = evsim_c_baseline::seed_drive(rtol, options.output_step).expect("C drive");
+        let c2 =
+            evsim_c_baseline::seed_drive_quadratures(rtol, options.output_step).expect("C drive");
         let last = rust.last().unwrap().state;
-        for (k, (rust_v, c_v)) in last.iter().zip(&c_run.state).take(3).enumerate() {
-            let scale = rust_v.abs().max(1.0);
-            assert!(
-                (rust_v - c_v).abs() < 1e3 * rtol * scale,
-                "rtol {rtol}: state {k} {rust_v} vs C {c_v}"
-            );
+        for (name, c_run) in [("9 states", &c9), ("2 states", &c2)] {
+            for (k, (rust_v, c_v)) in last.iter().zip(&c_run.state).take(3).enumerate() {
+                let scale = rust_v.abs().max(1.0);
+                assert!(
+                    (rust_v - c_v).abs() < 1e3 * rtol * scale,
+                    "rtol {rtol}: state {k} {rust_v} vs C ({name}) {c_v}"
+                );
+            }
         }
         eprintln!(
-            "rtol {rtol:e}: rust {} steps / {} rhs, C {} steps / {} rhs",
-            rust.stats.steps, rust.stats.rhs_evals, c_run.steps, c_run.rhs_evals
+            "rtol {rtol:e}: rust {} steps / {} rhs / {} quadrature; C 2 states {} steps / {} rhs; C 9 states {} steps / {} rhs",
+            rust.stats.steps,
+            rust.stats.rhs_evals,
+            rust.stats.quadrature_evals,
+            c2.steps,
+            c2.rhs_evals,
+            c9.steps,
+            c9.rhs_evals
         );
         let label = format!("{rtol:e}");
         group.bench_with_input(BenchmarkId::new("rust-evsim", &label), &options, |b, o| {
             b.iter(|| simulate(black_box(&scenario), o).expect("rust drive"))
         });
-        group.bench_with_input(BenchmarkId::new("plain-c", &label), &rtol, |b, &r| {
+        group.bench_with_input(
+            BenchmarkId::new("plain-c-quadratures", &label),
+            &rtol,
+            |b, &r| {
+                b.iter(|| {
+                    evsim_c_baseline::seed_drive_quadratures(black_box(r), 0.1).expect("C drive")
+                })
+            },
+        );
+        group.bench_with_input(BenchmarkId::new("plain-c-9-states", &label), &rtol, |b, &r| {
             b.iter(|| evsim_c_baseline::seed_drive(black_box(r), 0.1).expect("C drive"))
         });
     }

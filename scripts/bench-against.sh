@@ -6,6 +6,7 @@
 # target/bench-against/), links both into benches/compare/harness.rs, and alternates
 # batches of the two on every (scenario, solver, rtol) so that machine noise hits both alike.
 # Prints medians per drive and the median of the per-round ratios with their range.
+# EVSIM_BENCH_SOLVERS (cvode,rk45) and EVSIM_BENCH_RTOLS (1e-6,1e-8) choose the drives.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rev=${1:?usage: scripts/bench-against.sh REV [ROUNDS]}
@@ -28,6 +29,8 @@ for line in open(p).read().splitlines():
     if line.startswith("["):
         keep = line.strip() not in ("[workspace]", "[dev-dependencies]") and not line.startswith("[[")
     if keep:
+        # The C baseline is a dev-dependency, dropped above: so is the feature that names it.
+        line = line.replace(', "evsim-c-baseline/vendored-sundials"', '')
         out.append(line.replace('name = "evsim"', 'name = "evsim_base"'))
 open(p, "w").write("\n".join(out) + "\n")
 PY

@@ -1,4 +1,5 @@
-//! Compiles the plain-C drive against the system SUNDIALS. Without the headers it compiles
+//! Compiles the plain-C drives (9 states; 2 states with 7 quadratures) against the system
+//! SUNDIALS. Without the headers it compiles
 //! nothing and the crate exposes nothing (evsim's no-SUNDIALS build has no CVODE to compare).
 //!
 //! Nor when evsim is built on its vendored SUNDIALS 7 (`sundials-vendored` turns on this
@@ -8,6 +9,7 @@
 
 fn main() {
     println!("cargo::rerun-if-changed=c/ev_seed.c");
+    println!("cargo::rerun-if-changed=c/ev_seed_quad.c");
     println!("cargo::rerun-if-env-changed=SUNDIALS_INCLUDE_DIR");
     println!("cargo::rustc-check-cfg=cfg(has_sundials)");
     if std::env::var_os("CARGO_FEATURE_VENDORED_SUNDIALS").is_some() {
@@ -23,6 +25,7 @@ fn main() {
     }
     cc::Build::new()
         .file("c/ev_seed.c")
+        .file("c/ev_seed_quad.c")
         .include(&include)
         .opt_level(3)
         .flag_if_supported("-std=c99")

@@ -24,9 +24,23 @@ fn main() {
     let rounds: usize = args.get(2).and_then(|s| s.parse().ok()).unwrap_or(31);
     println!("machine: {} cores; {rounds} rounds; base = {rev}", std::thread::available_parallelism().map_or(0, |n| n.get()));
     println!("{:<10} {:<6} {:>6} {:>12} {:>12} {:>8} {:>16}", "scenario", "solver", "rtol", "base", "this tree", "ratio", "ratio range");
+    // EVSIM_BENCH_SOLVERS=cvode,rk45 and EVSIM_BENCH_RTOLS=1e-6,1e-8 (the defaults) choose
+    // the drives timed.
+    let list = |var: &str, default: &str| -> Vec<String> {
+        std::env::var(var)
+            .unwrap_or_else(|_| default.into())
+            .split(',')
+            .map(|s| s.trim().to_string())
+            .collect()
+    };
+    let solvers = list("EVSIM_BENCH_SOLVERS", "cvode,rk45");
+    let rtols: Vec<f64> = list("EVSIM_BENCH_RTOLS", "1e-6,1e-8")
+        .iter()
+        .map(|s| s.parse().expect("EVSIM_BENCH_RTOLS: numbers"))
+        .collect();
     for scenario in ["seed", "full-stop"] {
-        for solver in ["cvode", "rk45"] {
-            for rtol in [1e-6, 1e-8] {
+        for solver in solvers.iter().map(String::as_str) {
+            for &rtol in &rtols {
                 let new_s = evsim::scenario::Scenario::builtin(scenario).unwrap();
                 let old_s = evsim_base::scenario::Scenario::builtin(scenario).unwrap();
                 let new_o = evsim::sim::SimOptions {

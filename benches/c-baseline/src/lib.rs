@@ -1,9 +1,11 @@
-//! The seed drive in plain C (`c/ev_seed.c`), for benchmarking evsim's CVODE path against.
+//! The seed drive in plain C, for benchmarking evsim's CVODE path against: `c/ev_seed.c`
+//! integrates all 9 components as states, `c/ev_seed_quad.c` the 2 dynamic states with the
+//! distance and the six books as CVODES quadratures (what evsim does since issue 14).
 
 /// Totals of one C run.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct CRun {
-    /// Final state (same layout as `evsim::model`).
+    /// Final state and quadratures (same layout as `evsim::model`).
     pub state: [f64; 9],
     /// Internal steps, summed over restarts.
     pub steps: i64,
@@ -23,26 +25,41 @@ unsafe extern "C" {
         final_state: *mut f64,
         counts: *mut std::os::raw::c_long,
     ) -> i32;
+    fn evsim_c_seed_drive_quadratures(
+        rtol: f64,
+        output_step: f64,
+        final_state: *mut f64,
+        counts: *mut std::os::raw::c_long,
+    ) -> i32;
 }
 
-/// Run the seed drive in C at `rtol` (atol = rtol), sampling every `output_step` seconds.
-/// `None` if a SUNDIALS call failed.
+/// Run the seed drive in C at `rtol` (atol = rtol), sampling every `output_step` seconds,
+/// with all 9 components as states. `None` if a SUNDIALS call failed.
+#[cfg(has_sundials)]
+pub fn seed_drive(rtol: f64, output_step: f64) -> Option<CRun> {
+    drive(evsim_c_seed_drive, rtol, output_step)
+}
+
+/// The seed drive in C on the 2 dynamic states, the distance and the six books as CVODES
+/// quadratures (distance and both charges in the error test, the energies out). `None` if
+/// a SUNDIALS call failed.
+#[cfg(has_sundials)]
+pub fn seed_drive_quadratures(rtol: f64, output_step: f64) -> Option<CRun> {
+    drive(evsim_c_seed_drive_quadratures, rtol, output_step)
+}
+
+#[cfg(has_sundials)]
+type CDrive = unsafe extern "C" fn(f64, f64, *mut f64, *mut std::os::raw::c_long) -> i32;
+
 #[cfg(has_sundials)]
 // `c_long` is 32 bits on some platforms, 64 here: the conversions are not useless everywhere.
 #[allow(clippy::useless_conversion)]
-pub fn seed_drive(rtol: f64, output_step: f64) -> Option<CRun> {
+fn drive(f: CDrive, rtol: f64, output_step: f64) -> Option<CRun> {
     let mut run = CRun::default();
     let mut counts: [std::os::raw::c_long; 4] = [0; 4];
-    // SAFETY: the C function writes 9 doubles and 4 longs into the buffers given, frees all it
-    // allocates before returning, and calls back into nothing of Rust's.
-    let flag = unsafe {
-        evsim_c_seed_drive(
-            rtol,
-            output_step,
-            run.state.as_mut_ptr(),
-            counts.as_mut_ptr(),
-        )
-    };
+    // SAFETY: both C drives write 9 doubles and 4 longs into the buffers given, free all they
+    // allocate before returning, and call back into nothing of Rust's.
+    let flag = unsafe { f(rtol, output_step, run.state.as_mut_ptr(), counts.as_mut_ptr()) };
     (run.steps, run.rhs_evals, run.samples, run.events) = (
         counts[0].into(),
         counts[1].into(),
@@ -55,6 +72,12 @@ pub fn seed_drive(rtol: f64, output_step: f64) -> Option<CRun> {
 /// Without the C baseline (no SUNDIALS headers, or evsim on its vendored SUNDIALS): `None`.
 #[cfg(not(has_sundials))]
 pub fn seed_drive(_rtol: f64, _output_step: f64) -> Option<CRun> {
+    None
+}
+
+/// Without the C baseline: `None`.
+#[cfg(not(has_sundials))]
+pub fn seed_drive_quadratures(_rtol: f64, _output_step: f64) -> Option<CRun> {
     None
 }
 
