@@ -31,8 +31,10 @@
 mod hybrid;
 mod params;
 mod profile;
+mod sensitivity;
 
 pub use hybrid::{BandEdge, EventKind};
+pub use sensitivity::{PARAMETER_NAMES, parameter_index};
 pub use params::{BatteryVoltage, Cutoff, Params, Variants};
 pub use profile::{
     Boundary, MAX_ANGLE, MAX_BREAKPOINTS, MAX_CYCLES, MAX_TIME, Segment, StickProfile, StickSign,
@@ -193,6 +195,20 @@ struct Reciprocals {
     ratio_per_degree: f64,
 }
 
+impl Reciprocals {
+    fn new(params: &Params) -> Self {
+        Reciprocals {
+            cb: 1.0 / params.capacitance(),
+            r: 1.0 / params.resistance(),
+            mass: 1.0 / params.mass,
+            tire_radius: 1.0 / params.tire_radius,
+            mass_tire_radius: 1.0 / (params.mass * params.tire_radius),
+            delta: 1.0 / params.delta,
+            ratio_per_degree: (params.ratio_max - params.ratio_min) / MAX_ANGLE,
+        }
+    }
+}
+
 impl EvModel {
     /// A model with validated parameters driven by `profile` over its whole span, on its
     /// first segment.
@@ -212,15 +228,7 @@ impl EvModel {
         let segment = segments[0];
         let mut schedule: Vec<f64> = segments.iter().map(|s| s.t0).collect();
         schedule.push(segments[segments.len() - 1].t1);
-        let inv = Reciprocals {
-            cb: 1.0 / params.capacitance(),
-            r: 1.0 / params.resistance(),
-            mass: 1.0 / params.mass,
-            tire_radius: 1.0 / params.tire_radius,
-            mass_tire_radius: 1.0 / (params.mass * params.tire_radius),
-            delta: 1.0 / params.delta,
-            ratio_per_degree: (params.ratio_max - params.ratio_min) / MAX_ANGLE,
-        };
+        let inv = Reciprocals::new(&params);
         let mut model = EvModel {
             segments,
             schedule,
@@ -237,6 +245,16 @@ impl EvModel {
         };
         model.set_segment(&segment);
         Ok(model)
+    }
+
+    /// Take `params` (validated) and the constants derived from them, as [`EvModel::new`]
+    /// derives them.
+    fn set_params(&mut self, params: Params) {
+        self.cb = params.capacitance();
+        self.q10 = params.initial_charge();
+        self.r = params.resistance();
+        self.inv = Reciprocals::new(&params);
+        self.params = params;
     }
 
     /// Move to a segment: its θ(t) and its frozen modes.

@@ -5,10 +5,13 @@
 //! sees which backend integrates it.
 //!
 //! - `backend.rs`: which backend, its settings, and the one dispatch to it;
-//! - `observers/`: one file per output.
+//! - `observers/`: one file per output;
+//! - `sensitivity.rs`: [`sensitivities`], the results' derivatives with respect to the
+//!   scenario's parameters (CVODES' forward sensitivities through the same driver).
 
 mod backend;
 pub mod observers;
+mod sensitivity;
 
 use serde::Serialize;
 
@@ -19,6 +22,10 @@ pub use backend::{
 pub use crate::model::{BandEdge, EventKind};
 pub use crate::ode::JacobianSource;
 pub use observers::Peak;
+pub use sensitivity::{
+    OutputValue, SENSITIVITY_OUTPUTS, Sensitivities, Sensitivity, SensitivityHistory,
+    parameter_indices, sensitivities,
+};
 
 use crate::error::{Error, Result};
 use crate::report::Short;

@@ -3,8 +3,10 @@
 
 mod event_log;
 mod peaks;
+mod sensitivities;
 mod trajectory;
 
 pub use event_log::EventLog;
 pub use peaks::{Peak, Peaks};
+pub use sensitivities::{SensitivityHistory, SensitivityRecorder};
 pub use trajectory::Trajectory;
