@@ -43,10 +43,14 @@ test-vendored:
 	@echo "== test run: vendored SUNDIALS 7.1.1"
 	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) test --release --features sundials-vendored
 
-# The fallback build: no SUNDIALS, RK45 only.
+# The fallback build: no SUNDIALS (the native backends only), with the command line; and the
+# lean library (no clap, indicatif or plotters) checked to build and to pull none of them.
 test-no-sundials:
-	@echo "== test run: no SUNDIALS (RK45 only)"
-	$(CARGO) test --release --no-default-features
+	@echo "== test run: no SUNDIALS (native backends only)"
+	$(CARGO) test --release --no-default-features --features cli
+	$(CARGO) build --release --lib --no-default-features --features sundials
+	@if $(CARGO) tree --no-default-features --features sundials -e normal | grep -E '^.*(clap|indicatif|plotters) v'; then \
+	  echo "the lean library pulls a CLI dependency"; exit 1; fi
 
 bench-build:
 	$(CARGO) bench --no-run
@@ -55,7 +59,8 @@ bench-build:
 lint: deps
 	$(CARGO) clippy --release --all-targets -- -D warnings
 	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) clippy --release --all-targets --features sundials-vendored -- -D warnings
-	$(CARGO) clippy --release --all-targets --no-default-features -- -D warnings
+	$(CARGO) clippy --release --all-targets --no-default-features --features cli -- -D warnings
+	$(CARGO) clippy --release --lib --no-default-features -- -D warnings
 
 bench: deps
 	$(CARGO) bench

@@ -60,6 +60,7 @@ pub mod cvode;
 pub mod error;
 pub mod model;
 pub mod ode;
+#[cfg(feature = "plots")]
 pub mod plot;
 pub mod reference;
 pub mod report;

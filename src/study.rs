@@ -364,6 +364,7 @@ impl Study {
     }
 
     /// Work-precision lines: `(median seconds, error)` per solver.
+    #[cfg(feature = "plots")]
     pub fn series(&self) -> Vec<crate::plot::Series> {
         let mut solvers: Vec<SolverKind> = Vec::new();
         for p in &self.points {

@@ -4,7 +4,6 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use evsim::model::{BatteryVoltage, Cutoff};
 use evsim::ode::JacobianSource;
 use evsim::model::MAX_CYCLES;
 use evsim::report::Short;
@@ -44,6 +43,42 @@ impl Solver {
 impl std::fmt::Display for Solver {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         SolverKind::from(*self).fmt(f)
+    }
+}
+
+/// The battery-voltage variant, as the command line names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum BatteryVoltage {
+    /// e1 = q1 / C_b, as Eqs. (13)–(14) print it.
+    Seed,
+    /// e1 = q_batt / C_b with q_batt = 2 q10 − q1.
+    Consistent,
+}
+
+impl From<BatteryVoltage> for evsim::model::BatteryVoltage {
+    fn from(v: BatteryVoltage) -> Self {
+        match v {
+            BatteryVoltage::Seed => evsim::model::BatteryVoltage::Seed,
+            BatteryVoltage::Consistent => evsim::model::BatteryVoltage::Consistent,
+        }
+    }
+}
+
+/// The battery-cutoff variant, as the command line names it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Cutoff {
+    /// Disconnected only where θ = 0.
+    Zero,
+    /// Disconnected wherever θ ≤ 0.
+    NonPositive,
+}
+
+impl From<Cutoff> for evsim::model::Cutoff {
+    fn from(c: Cutoff) -> Self {
+        match c {
+            Cutoff::Zero => evsim::model::Cutoff::Zero,
+            Cutoff::NonPositive => evsim::model::Cutoff::NonPositive,
+        }
     }
 }
 

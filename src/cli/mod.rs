@@ -87,10 +87,10 @@ fn load_scenario(a: &ScenarioArgs) -> Result<Scenario, Failure> {
             s.params.delta = d;
         }
         if let Some(v) = a.battery_voltage {
-            s.variants.battery_voltage = v;
+            s.variants.battery_voltage = v.into();
         }
         if let Some(c) = a.cutoff {
-            s.variants.cutoff = c;
+            s.variants.cutoff = c.into();
         }
         if let Some(n) = a.cycles {
             s.cycles = n;

@@ -187,7 +187,7 @@ impl Params {
 }
 
 /// Which voltage drives the circuit (MODEL.md, "Variants").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum BatteryVoltage {
     /// e1 = q1 / C_b, as Eqs. (13)–(14) print it: the voltage rises as the battery discharges.
@@ -198,7 +198,7 @@ pub enum BatteryVoltage {
 }
 
 /// Where the battery is disconnected (MODEL.md, "Variants").
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Cutoff {
     /// Only where θ = 0, as the case study says.
