@@ -6,9 +6,9 @@ use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use evsim::model::{EvModel, MOMENTUM, N_STATES, StickProfile};
+use evsim::ode::JacobianSource as Jacobian;
 use evsim::ode::OdeSystem;
 use evsim::scenario::{Scenario, ScenarioSpec};
-use evsim::ode::JacobianSource as Jacobian;
 use evsim::sim::{CvodeSettings, SimOptions, SolverKind, simulate};
 
 /// (label, solver, Jacobian) for every backend configuration this build has.
@@ -76,7 +76,8 @@ fn horizon(c: &mut Criterion) {
         let scenario = Scenario::new(ScenarioSpec {
             cycles,
             ..Scenario::full_stop().into_spec()
-        }).unwrap();
+        })
+        .unwrap();
         for (label, solver, jacobian) in backends().into_iter().filter(|b| b.0 != "cvode-dq-jac") {
             let options = SimOptions {
                 solver,

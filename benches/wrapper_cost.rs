@@ -65,9 +65,11 @@ fn wrapper_cost(c: &mut Criterion) {
                 })
             },
         );
-        group.bench_with_input(BenchmarkId::new("plain-c-9-states", &label), &rtol, |b, &r| {
-            b.iter(|| evsim_c_baseline::seed_drive(black_box(r), 0.1).expect("C drive"))
-        });
+        group.bench_with_input(
+            BenchmarkId::new("plain-c-9-states", &label),
+            &rtol,
+            |b, &r| b.iter(|| evsim_c_baseline::seed_drive(black_box(r), 0.1).expect("C drive")),
+        );
     }
     group.finish();
 }

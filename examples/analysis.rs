@@ -82,7 +82,8 @@ fn document(figures: &Path) -> String {
             cutoff: Cutoff::Zero,
         },
         ..ScenarioSpec::seed()
-    }).unwrap();
+    })
+    .unwrap();
     let seed = run(&seed_sc);
     let full = run(&full_sc);
     let consistent = run(&consistent_sc);
@@ -241,7 +242,8 @@ fn document(figures: &Path) -> String {
     let cycles16 = run(&Scenario::new(ScenarioSpec {
         cycles: 16,
         ..Scenario::full_stop().into_spec()
-    }).unwrap());
+    })
+    .unwrap());
     let c16 = cycles16.last().unwrap().out;
     let per_cycle = fe.net_charge_drawn;
     let _ = writeln!(

@@ -266,3 +266,98 @@ fn draw_log_log<DB: DrawingBackend>(
         .draw()?;
     Ok(())
 }
+
+/// A tornado chart of a run's normalised sensitivities `p/Y · dY/dp`: a panel per result,
+/// the parameters' bars ranked by size, the largest on top (positive to the right).
+pub fn tornado_svg(title: &str, sensitivities: &crate::sim::Sensitivities) -> Result<String> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (1400, 1250)).into_drawing_area();
+        draw_tornado(&root, title, sensitivities).map_err(in_memory)?;
+        root.present().map_err(in_memory)?;
+    }
+    Ok(svg)
+}
+
+fn draw_tornado<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    s: &crate::sim::Sensitivities,
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 22))?;
+    for (area, out) in root.split_evenly((3, 2)).iter().zip(&s.outputs) {
+        let mut bars: Vec<(&str, f64)> = s
+            .sensitivities
+            .iter()
+            .filter(|x| x.output == out.name)
+            .filter_map(|x| Some((x.parameter, x.normalized.filter(|v| v.is_finite())?)))
+            .collect();
+        bars.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
+        // A result within the run's absolute tolerance of 0 has no normalised sensitivity.
+        let caption = if bars.is_empty() {
+            format!(
+                "{} = {:.3e}: not resolved, no p/Y dY/dp",
+                out.name, out.value
+            )
+        } else {
+            format!("{} = {:.6e}", out.name, out.value)
+        };
+        let widest = bars.iter().map(|b| b.1.abs()).fold(0.0, f64::max);
+        let x_max = if widest > 0.0 { 1.15 * widest } else { 1.0 };
+        let n = bars.len().max(1) as f64;
+        let mut chart = ChartBuilder::on(area)
+            .caption(caption, ("sans-serif", 16))
+            .margin(10)
+            .x_label_area_size(34)
+            .y_label_area_size(10)
+            .build_cartesian_2d(-x_max..x_max, 0.0..n)?;
+        chart
+            .configure_mesh()
+            .x_desc("p/Y · dY/dp")
+            .x_label_formatter(&|v| {
+                let v = if v.abs() < 1e-12 * x_max { 0.0 } else { *v };
+                if v != 0.0 && !(1e-2..1e4).contains(&v.abs()) {
+                    format!("{v:.1e}")
+                } else {
+                    let text = format!("{v:.4}");
+                    text.trim_end_matches('0').trim_end_matches('.').to_string()
+                }
+            })
+            .y_labels(0)
+            .light_line_style(WHITE.mix(0.0))
+            .draw()?;
+        let positive = PALETTE[0];
+        let negative = PALETTE[1];
+        chart.draw_series(bars.iter().enumerate().map(|(k, (_, v))| {
+            let top = n - k as f64;
+            let color = if *v >= 0.0 { positive } else { negative };
+            Rectangle::new([(0.0, top - 0.85), (*v, top - 0.15)], color.filled())
+        }))?;
+        // The parameter's name on the other side of the axis from its bar, its value at
+        // the bar's end.
+        chart.draw_series(bars.iter().enumerate().map(|(k, (name, v))| {
+            let y = n - k as f64 - 0.5;
+            let (x, h) = if *v >= 0.0 {
+                (-0.02 * x_max, plotters::style::text_anchor::HPos::Right)
+            } else {
+                (0.02 * x_max, plotters::style::text_anchor::HPos::Left)
+            };
+            Text::new(
+                format!("{name} ({v:+.3e})"),
+                (x, y),
+                ("sans-serif", 12).into_font().into_text_style(area).pos(
+                    plotters::style::text_anchor::Pos::new(
+                        h,
+                        plotters::style::text_anchor::VPos::Center,
+                    ),
+                ),
+            )
+        }))?;
+        chart.draw_series(std::iter::once(PathElement::new(
+            vec![(0.0, 0.0), (0.0, n)],
+            BLACK.mix(0.6),
+        )))?;
+    }
+    Ok(())
+}

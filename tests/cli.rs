@@ -401,3 +401,236 @@ fn the_main_job_writes_into_the_folder_it_names() {
     assert!(o.status.success());
     assert!(Path::new(&csv).is_file() && Path::new(&svg).is_file());
 }
+
+/// A key of the seed scenario's TOML form set to `value` (one `key = …` line replaced).
+fn seed_with(dir: &Path, key: &str, value: f64) -> String {
+    let toml = stdout(&evsim(&["scenario", "show", "seed"]));
+    let prefix = format!("{key} = ");
+    let mut found = false;
+    let text: String = toml
+        .lines()
+        .map(|l| {
+            if l.starts_with(&prefix) {
+                found = true;
+                format!("{prefix}{value:?}\n")
+            } else {
+                format!("{l}\n")
+            }
+        })
+        .collect();
+    assert!(found, "{key} in\n{toml}");
+    let path = dir.join(format!("{key}-{value}.toml"));
+    std::fs::write(&path, text).unwrap();
+    path.to_str().unwrap().to_string()
+}
+
+fn json_of(o: &Output) -> serde_json::Value {
+    assert!(o.status.success(), "{}", stderr(o));
+    serde_json::from_str(&stdout(o)).expect("one JSON object")
+}
+
+#[test]
+fn sensitivity_json_has_the_documented_shape_and_matches_differences_of_runs() {
+    if !cfg!(feature = "sundials") {
+        return;
+    }
+    let o = evsim(&[
+        "sensitivity",
+        "--params",
+        "mass,parameters.tire_radius",
+        "--rtol",
+        "1e-10",
+        "--json",
+    ]);
+    let v = json_of(&o);
+    let keys: Vec<&str> = v.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+    assert_eq!(keys, ["outputs", "rtol", "scenario", "sensitivities"]);
+    assert_eq!(v["scenario"], "seed");
+    assert_eq!(v["rtol"], 1e-10);
+    let outputs = v["outputs"].as_object().unwrap();
+    let names = [
+        "net_charge_drawn",
+        "charge_drawn",
+        "charge_regenerated",
+        "distance",
+        "final_speed",
+        "top_speed",
+    ];
+    assert_eq!(outputs.len(), 6);
+    let entries = v["sensitivities"].as_array().unwrap();
+    assert_eq!(entries.len(), 6 * 2);
+    for e in entries {
+        let fields: Vec<&str> = e.as_object().unwrap().keys().map(|k| k.as_str()).collect();
+        assert_eq!(fields, ["normalized", "output", "parameter", "value"]);
+        assert!(names.contains(&e["output"].as_str().unwrap()));
+        let p = match e["parameter"].as_str().unwrap() {
+            "mass" => 200.0,
+            "tire_radius" => 0.3,
+            other => panic!("parameter {other}"),
+        };
+        let y = outputs[e["output"].as_str().unwrap()].as_f64().unwrap();
+        let (d, n) = (
+            e["value"].as_f64().unwrap(),
+            e["normalized"].as_f64().unwrap(),
+        );
+        assert!((n - p / y * d).abs() <= 1e-12 * n.abs().max(1e-300), "{e}");
+    }
+    // The results are simulate's, and dY/dmass is the central difference of two simulate
+    // runs of the seed drive with the mass 1e-3 relative either side (at rtol 1e-12: the
+    // difference's truncation, ~(1e-3)^2, and its rounding, ~1e-12/1e-3, are below 1e-5).
+    let base = json_of(&evsim(&["simulate", "--rtol", "1e-10", "--json"]));
+    let dir = tempfile::tempdir().unwrap();
+    let run = |mass: f64| {
+        let file = seed_with(dir.path(), "mass", mass);
+        json_of(&evsim(&[
+            "simulate",
+            "--scenario",
+            &file,
+            "--rtol",
+            "1e-12",
+            "--json",
+        ]))
+    };
+    let h = 200.0 * 1e-3;
+    let (up, down) = (run(200.0 + h), run(200.0 - h));
+    for (output, field) in [
+        ("net_charge_drawn", "/net_charge_drawn_C"),
+        ("charge_drawn", "/charge_drawn_C"),
+        ("charge_regenerated", "/charge_regenerated_C"),
+        ("distance", "/final/x"),
+        ("final_speed", "/final/v"),
+        ("top_speed", "/v_max"),
+    ] {
+        let y = outputs[output].as_f64().unwrap();
+        let simulated = base.pointer(field).unwrap().as_f64().unwrap();
+        assert!(
+            (y - simulated).abs() <= 1e-7 * y.abs(),
+            "{output}: {y} vs simulate's {simulated}"
+        );
+        let fd = (up.pointer(field).unwrap().as_f64().unwrap()
+            - down.pointer(field).unwrap().as_f64().unwrap())
+            / (2.0 * h);
+        let e = entries
+            .iter()
+            .find(|e| e["output"] == output && e["parameter"] == "mass")
+            .unwrap();
+        let d = e["value"].as_f64().unwrap();
+        assert!(
+            (d - fd).abs() <= 1e-4 * d.abs(),
+            "d {output}/d mass: {d} against the difference {fd}"
+        );
+    }
+}
+
+#[test]
+fn sensitivity_table_is_ranked_and_files_hold_every_pair() {
+    if !cfg!(feature = "sundials") {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let (csv, svg) = (dir.path().join("s.csv"), dir.path().join("s.svg"));
+    let o = evsim(&[
+        "sensitivity",
+        "--scenario",
+        "full-stop",
+        "--csv",
+        csv.to_str().unwrap(),
+        "--plot",
+        svg.to_str().unwrap(),
+        "--trajectory",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let out = stdout(&o);
+    // Rows: rank, output, parameter, dY/dp, normalised ("-" where Y is not resolved).
+    let rows: Vec<Vec<&str>> = out
+        .lines()
+        .map(|l| l.split_whitespace().collect::<Vec<_>>())
+        .filter(|w| w.len() == 5 && w[0].parse::<usize>().is_ok())
+        .collect();
+    assert_eq!(rows.len(), 6 * 12, "{out}");
+    let size = |w: &Vec<&str>| w[4].parse::<f64>().map_or(-1.0, f64::abs);
+    for pair in rows.windows(2) {
+        assert!(size(&pair[0]) >= size(&pair[1]), "{pair:?} out of order");
+    }
+    for (k, w) in rows.iter().enumerate() {
+        assert_eq!(w[0], (k + 1).to_string());
+    }
+    // The full stop ends at rest: no digit of its final speed is resolved, so none of its
+    // normalised sensitivities is given, and they rank last.
+    assert!(
+        rows.iter()
+            .rev()
+            .take(12)
+            .all(|w| w[1] == "final_speed" && w[4] == "-")
+    );
+
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(
+        lines.next().unwrap(),
+        "kind,t,output,parameter,output_value,parameter_value,value,normalized"
+    );
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == 8));
+    assert_eq!(rows.iter().filter(|r| r[0] == "result").count(), 6 * 12);
+    // The histories: speed and battery charge, every parameter, on the 0.1 s grid to 62 s
+    // (the grid and the segment boundaries).
+    let history: Vec<&Vec<&str>> = rows.iter().filter(|r| r[0] == "history").collect();
+    let times = |name: &str| {
+        history
+            .iter()
+            .filter(|r| r[2] == name && r[3] == "mass")
+            .map(|r| r[1].parse::<f64>().unwrap())
+            .collect::<Vec<_>>()
+    };
+    let speed_times = times("speed");
+    assert_eq!(speed_times, times("battery_charge"));
+    assert!(
+        speed_times.len() >= 621,
+        "{} grid points",
+        speed_times.len()
+    );
+    assert_eq!(speed_times[0], 0.0);
+    assert_eq!(*speed_times.last().unwrap(), 62.0);
+    assert_eq!(history.len(), 2 * 12 * speed_times.len());
+    // At t = 0 nothing has moved yet: every sensitivity of the speed is 0.
+    assert!(
+        history
+            .iter()
+            .filter(|r| r[2] == "speed" && r[1].parse::<f64>().unwrap() == 0.0)
+            .all(|r| r[6].parse::<f64>().unwrap() == 0.0)
+    );
+
+    let svg = std::fs::read_to_string(&svg).unwrap();
+    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+    for name in ["net_charge_drawn", "top_speed", "torque_constant", "mass"] {
+        assert!(svg.contains(name), "{name} in the chart");
+    }
+}
+
+#[test]
+fn sensitivity_bad_input_is_one_line_and_exit_2() {
+    let sundials = cfg!(feature = "sundials");
+    for (args, needle) in [
+        (&["--params", "mass,foo"][..], "foo"),
+        (&["--params", "mass,mass"][..], "named twice"),
+        (&["--params", "mass,,delta"][..], "empty name"),
+        (&["--params", ""][..], "empty name"),
+        (&["--rtol", "2"][..], "--rtol"),
+        (&["--trajectory"][..], "--csv"),
+        (&["--scenario", "nowhere.toml"][..], "nowhere.toml"),
+    ] {
+        let o = evsim(&[&["sensitivity"][..], args].concat());
+        if sundials || needle != "foo" {
+            assert_input_error(&o, needle);
+        }
+    }
+    // The output files are checked before the run.
+    let dir = tempfile::tempdir().unwrap();
+    let o = evsim(&[
+        "sensitivity",
+        "--plot",
+        dir.path().join("missing/s.svg").to_str().unwrap(),
+    ]);
+    assert_input_error(&o, "missing");
+}

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use evsim::ode::JacobianSource;
 use evsim::model::MAX_CYCLES;
+use evsim::ode::JacobianSource;
 use evsim::report::Short;
 use evsim::sim::{DEFAULT_MAX_EVENTS, DEFAULT_MAX_ROWS, SolverKind};
 
@@ -139,6 +139,10 @@ pub enum Command {
     /// How the brake model's saturation width δ changes results and solver cost.
     #[command(allow_negative_numbers = true)]
     DeltaStudy(DeltaStudyArgs),
+    /// Which parameters the results depend on: CVODES' forward sensitivities of the net
+    /// charge, the charges drawn and regenerated, the distance, the final and the top speed.
+    #[command(allow_negative_numbers = true)]
+    Sensitivity(super::sensitivity::SensitivityArgs),
     /// The built-in scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
@@ -341,7 +345,7 @@ fn number(s: &str) -> Result<f64, String> {
     Ok(v)
 }
 
-fn unit_interval(s: &str) -> Result<f64, String> {
+pub(crate) fn unit_interval(s: &str) -> Result<f64, String> {
     let v = number(s)?;
     if v > 0.0 && v < 1.0 {
         Ok(v)

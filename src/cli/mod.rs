@@ -8,6 +8,7 @@
 
 pub mod args;
 pub mod output;
+pub mod sensitivity;
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -58,6 +59,7 @@ pub fn run(command: Command) -> CliResult {
         Command::Events(a) => events_cmd(a),
         Command::Compare(a) => compare_cmd(a),
         Command::DeltaStudy(a) => delta_cmd(a),
+        Command::Sensitivity(a) => sensitivity::run(a),
         Command::Scenario(ScenarioCommand::List) => {
             let mut text = String::new();
             for name in BUILTIN_NAMES {

@@ -355,7 +355,8 @@ impl<P: OdeSystem> Cvode<P> {
         if let Some(quad) = &self.quad {
             // SAFETY: valid memory, the quadrature trampoline for this `P` (it reads `nq`
             // from the callback data), and a live vector of length nq, which CVODES copies.
-            let flag = unsafe { sys::CVodeQuadInit(m, Some(trampolines.quadratures), quad.yq.as_raw()) };
+            let flag =
+                unsafe { sys::CVodeQuadInit(m, Some(trampolines.quadratures), quad.yq.as_raw()) };
             self.check("CVodeQuadInit", flag)?;
             self.set_quadrature_control(&config.quadratures, rtol)?;
         }
@@ -808,7 +809,12 @@ impl<P: OdeSystem> Cvode<P> {
             quadratures: self.quad.is_some(),
             sensitivities: self.sens.as_ref().map(|s| (s.ism(), s.count())),
         };
-        CvodeStats::read(&self.mem, self.nonlinear_solver, self.linear_solver, modules)
+        CvodeStats::read(
+            &self.mem,
+            self.nonlinear_solver,
+            self.linear_solver,
+            modules,
+        )
     }
 
     /// CVODE's internal time `tn`: the end of the last internal step, which in `Normal` mode
@@ -1059,7 +1065,6 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
             .map(|_| self as &dyn crate::ode::SensitivityOutput)
     }
 
-
     /// Never step past `tstop`. It must not lie behind the current time, nor behind the end
     /// of CVODE's last internal step when that is ahead (after `advance`, or a root).
     fn set_stop_time(&mut self, tstop: f64) -> Result<(), SolverError> {
@@ -1144,9 +1149,8 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
             let scratch = unsafe { &*quad.scratch.get() };
             // SAFETY: valid memory with quadratures and a scratch vector of length nq; `t`
             // and `k` in range; CVodeGetQuadDky calls no user callback.
-            let flag = unsafe {
-                sys::CVodeGetQuadDky(self.mem.as_raw(), t, k as c_int, scratch.as_raw())
-            };
+            let flag =
+                unsafe { sys::CVodeGetQuadDky(self.mem.as_raw(), t, k as c_int, scratch.as_raw()) };
             if flag < 0 {
                 return Err(self.out_of_range(t));
             }

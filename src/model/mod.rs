@@ -34,12 +34,12 @@ mod profile;
 mod sensitivity;
 
 pub use hybrid::{BandEdge, EventKind};
-pub use sensitivity::{PARAMETER_NAMES, parameter_index};
 pub use params::{BatteryVoltage, Cutoff, Params, Variants};
 pub use profile::{
     Boundary, MAX_ANGLE, MAX_BREAKPOINTS, MAX_CYCLES, MAX_TIME, Segment, StickProfile, StickSign,
     TIME_TOLERANCE,
 };
+pub use sensitivity::{PARAMETER_NAMES, parameter_index};
 
 use nalgebra::DMatrixViewMut;
 use serde::Serialize;
@@ -555,7 +555,12 @@ impl OdeSystem for EvModel {
         true
     }
 
-    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+    fn quadrature_time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dgdt: &mut [f64],
+    ) -> CallbackResult {
         if let Some(r) = self.ratio_rate(t, y) {
             let (i, b) = (r.i, self.params.viscous_friction);
             let (pos, neg) = (

@@ -37,9 +37,11 @@ pub const PARAMETER_NAMES: [&str; 12] = [
     "delta",
 ];
 
-/// The index of parameter `name` (a scenario file's key).
+/// The index of parameter `name`: a key of a scenario file's `[parameters]` table, bare
+/// (`mass`) or by its dotted name (`parameters.mass`, as `--set` and sweeps name it).
 pub fn parameter_index(name: &str) -> Option<usize> {
-    PARAMETER_NAMES.iter().position(|n| *n == name)
+    let key = name.strip_prefix("parameters.").unwrap_or(name);
+    PARAMETER_NAMES.iter().position(|n| *n == key)
 }
 
 const CAPACITY: usize = 0;

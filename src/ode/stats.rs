@@ -86,7 +86,11 @@ impl fmt::Display for Stats {
         )?;
         writeln!(f, "RHS fn evals                 = {}", self.rhs_evals)?;
         if self.quadrature_evals > 0 {
-            writeln!(f, "Quad fn evals                = {}", self.quadrature_evals)?;
+            writeln!(
+                f,
+                "Quad fn evals                = {}",
+                self.quadrature_evals
+            )?;
         }
         writeln!(f, "LS RHS fn evals              = {}", self.ls_rhs_evals)?;
         writeln!(f, "Jac fn evals                 = {}", self.jac_evals)?;
@@ -117,4 +121,3 @@ impl fmt::Display for Stats {
         Ok(())
     }
 }
-

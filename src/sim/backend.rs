@@ -262,7 +262,8 @@ impl BackendConfig {
                 Error::Unsupported(
                 "solver 'cvode' is not in this build (built without the `sundials` feature); use --solver rk45"
                     .into(),
-            )}),
+            )
+            }),
         }
     }
 
@@ -314,9 +315,10 @@ pub fn integrate<S: HybridSystem>(
     options: &DriverOptions,
     observers: &mut [&mut dyn Observer<S>],
 ) -> std::result::Result<Integration, SolverError> {
-    let t0 = *system.schedule().first().ok_or_else(|| {
-        SolverError::invalid("schedule", "(empty)", "needs a start and an end")
-    })?;
+    let t0 = *system
+        .schedule()
+        .first()
+        .ok_or_else(|| SolverError::invalid("schedule", "(empty)", "needs a start and an end"))?;
     let total = system.total_dim();
     if y0.len() != total {
         return Err(SolverError::invalid(

@@ -15,12 +15,12 @@ mod sensitivity;
 
 use serde::Serialize;
 
-pub use backend::{
-    BackendConfig, BackendSettings, CvodeSettings, Integration, MultistepMethod, RodasSettings,
-    Rk45Settings, SolverKind, StepLimits, integrate,
-};
 pub use crate::model::{BandEdge, EventKind};
 pub use crate::ode::JacobianSource;
+pub use backend::{
+    BackendConfig, BackendSettings, CvodeSettings, Integration, MultistepMethod, Rk45Settings,
+    RodasSettings, SolverKind, StepLimits, integrate,
+};
 pub use observers::Peak;
 pub use sensitivity::{
     OutputValue, SENSITIVITY_OUTPUTS, Sensitivities, Sensitivity, SensitivityHistory,
@@ -28,9 +28,9 @@ pub use sensitivity::{
 };
 
 use crate::error::{Error, Result};
-use crate::report::Short;
 use crate::model::{EvModel, N_STATES, Outputs};
 use crate::ode::{AbsTol, DriverOptions, Observer, QuadratureControl, Stats, Tolerances};
+use crate::report::Short;
 use crate::scenario::Scenario;
 use observers::{EventLog, Peaks, Trajectory};
 
@@ -367,8 +367,14 @@ pub fn simulate(
     let mut log = EventLog::default();
     let mut peaks = Peaks::default();
     let mut observers: [&mut dyn Observer<EvModel>; 3] = [&mut trajectory, &mut log, &mut peaks];
-    let run = integrate(&backend, model, &y0, &options.driver_options(), &mut observers)
-        .map_err(Error::from)?;
+    let run = integrate(
+        &backend,
+        model,
+        &y0,
+        &options.driver_options(),
+        &mut observers,
+    )
+    .map_err(Error::from)?;
 
     let sim = Simulation {
         scenario: scenario.name.clone(),

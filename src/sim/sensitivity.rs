@@ -48,7 +48,8 @@ pub struct Sensitivity {
     pub parameter: &'static str,
     /// dY/dp, in the result's unit per the parameter's.
     pub value: f64,
-    /// p/Y · dY/dp, dimensionless; `None` where Y = 0.
+    /// p/Y · dY/dp, dimensionless; `None` where |Y| is within the run's absolute tolerance
+    /// of 0 (no digit of Y is significant: the full stop's final speed, 1e-46 m/s).
     pub normalized: Option<f64>,
 }
 
@@ -59,6 +60,11 @@ pub struct Sensitivities {
     pub scenario: String,
     /// Relative tolerance of the run.
     pub rtol: f64,
+    /// Absolute tolerance of the run, in the states' units (C, kg·m/s, m): what it resolves
+    /// of a charge or the distance.
+    pub atol: f64,
+    /// What the run resolves of a speed: the momentum's absolute tolerance over the mass, m/s.
+    pub speed_atol: f64,
     /// The parameters, as asked for, and their values.
     pub parameters: Vec<(&'static str, f64)>,
     /// The results.
@@ -262,6 +268,11 @@ fn run(
             t: top.t,
         },
     ];
+    // What the run resolves of each result: the absolute tolerance of its state (the
+    // momentum's for the speeds).
+    let atol = options.atol.unwrap_or(options.rtol);
+    let speed_atol = atol / model.params().mass;
+    let resolution = [atol, atol, atol, atol, speed_atol, speed_atol];
     let mut entries = Vec::with_capacity(outputs.len() * indices.len());
     for (o, out) in outputs.iter().enumerate() {
         for (k, &j) in indices.iter().enumerate() {
@@ -279,13 +290,15 @@ fn run(
                 output: out.name,
                 parameter: PARAMETER_NAMES[j],
                 value,
-                normalized: (out.value != 0.0).then(|| p / out.value * value),
+                normalized: (out.value.abs() > resolution[o]).then(|| p / out.value * value),
             });
         }
     }
     Ok(Sensitivities {
         scenario: scenario.name.clone(),
         rtol: options.rtol,
+        atol,
+        speed_atol,
         parameters: indices
             .iter()
             .map(|&j| (PARAMETER_NAMES[j], values[j].1))

@@ -59,7 +59,14 @@ fn drive(f: CDrive, rtol: f64, output_step: f64) -> Option<CRun> {
     let mut counts: [std::os::raw::c_long; 4] = [0; 4];
     // SAFETY: both C drives write 9 doubles and 4 longs into the buffers given, free all they
     // allocate before returning, and call back into nothing of Rust's.
-    let flag = unsafe { f(rtol, output_step, run.state.as_mut_ptr(), counts.as_mut_ptr()) };
+    let flag = unsafe {
+        f(
+            rtol,
+            output_step,
+            run.state.as_mut_ptr(),
+            counts.as_mut_ptr(),
+        )
+    };
     (run.steps, run.rhs_evals, run.samples, run.events) = (
         counts[0].into(),
         counts[1].into(),
