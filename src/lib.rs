@@ -16,8 +16,10 @@
 //!   [`ode::OdeSystem`] that knows nothing about backends;
 //! - [`sim`]: the hybrid simulation (segments with frozen modes, brake-band events,
 //!   restarts) over either backend; [`study`]: work-precision and δ studies;
-//! - [`scenario`]: built-in and TOML scenarios; [`report`] and [`plot`]: CSV, JSON, text
-//!   and SVG output.
+//! - [`scenario`]: built-in and TOML scenarios, and [`scenario_keys`], any of their keys set
+//!   by name; [`report`] and [`plot`]: CSV, JSON, text and SVG output;
+//! - `sweep` (feature `sweep`, on by default): thousands of variants in parallel, their
+//!   results as one Parquet or CSV table.
 //!
 //! ## A high-accuracy run
 //!
@@ -55,8 +57,11 @@ pub mod reference;
 pub mod report;
 pub mod rk45;
 pub mod scenario;
+pub mod scenario_keys;
 pub mod sim;
 pub mod study;
+#[cfg(feature = "sweep")]
+pub mod sweep;
 
 pub use error::{Error, Result};
 

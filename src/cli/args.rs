@@ -99,6 +99,11 @@ pub enum Command {
     /// The built-in scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+    /// Run a sweep spec's variants in parallel into one results table (Parquet, CSV).
+    #[command(allow_negative_numbers = true)]
+    Sweep(super::sweep::SweepArgs),
+    /// Merge the tables of a sweep's shards, checking every run is there exactly once.
+    Merge(super::sweep::MergeArgs),
 }
 
 #[derive(Debug, Subcommand)]

@@ -5,6 +5,7 @@
 //! written).
 
 pub mod args;
+pub mod sweep;
 
 use std::fs::File;
 use std::io::{BufWriter, IsTerminal, Write};
@@ -55,6 +56,8 @@ pub fn run(command: Command) -> CliResult {
         Command::Events(a) => events_cmd(a),
         Command::Compare(a) => compare_cmd(a),
         Command::DeltaStudy(a) => delta_cmd(a),
+        Command::Sweep(a) => sweep::sweep_cmd(a),
+        Command::Merge(a) => sweep::merge_cmd(a),
         Command::Scenario(ScenarioCommand::List) => {
             for name in BUILTIN_NAMES {
                 let s = Scenario::builtin(name).expect("built-in names resolve");

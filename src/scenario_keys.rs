@@ -1,0 +1,365 @@
+//! Scenario keys: any key of a scenario's TOML form, set by its dotted name
+//! (`parameters.mass`, `battery_voltage`, `cycles`, `t_end`, `profile.points`), one at a time
+//! or from `KEY=VALUE` strings.
+//!
+//! A key is set on the TOML form and the scenario is rebuilt from it with
+//! [`Scenario::from_toml_str`], so a value set here is checked exactly as it would be in a
+//! file. [`ScenarioForm`] keeps the form of a base scenario for setting keys on it many times
+//! (a sweep's runs).
+//!
+//! ```
+//! use evsim::scenario::Scenario;
+//! use evsim::scenario_keys::{parse_assignment, set_key};
+//!
+//! let (key, value) = parse_assignment("parameters.mass=250")?;
+//! let heavier = set_key(&Scenario::seed(), &key, value)?;
+//! assert_eq!(heavier.params.mass, 250.0);
+//!
+//! let err = set_key(&Scenario::seed(), "parameters.mas", 1.0.into()).unwrap_err();
+//! assert!(err.to_string().contains("parameters.mass"));   // the valid keys are listed
+//! # Ok::<(), evsim::Error>(())
+//! ```
+
+use crate::error::{Error, Result};
+use crate::scenario::Scenario;
+
+/// What a key's value is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KeyKind {
+    /// A number (an integer is taken as the same number).
+    Float,
+    /// A whole number.
+    Integer,
+    /// A string (names, variants).
+    Text,
+    /// An array (the profile's points).
+    Array,
+}
+
+/// Every settable key, in the order of a scenario file, with its kind and its SI unit (as
+/// the CSV headers write units; `None` for names, variants, counts and ratios).
+const KEYS: [(&str, KeyKind, Option<&str>); 18] = [
+    ("name", KeyKind::Text, None),
+    ("description", KeyKind::Text, None),
+    ("battery_voltage", KeyKind::Text, None),
+    ("cutoff", KeyKind::Text, None),
+    ("cycles", KeyKind::Integer, None),
+    ("t_end", KeyKind::Float, Some("s")),
+    ("parameters.capacity_ah", KeyKind::Float, Some("A*h")),
+    ("parameters.nominal_voltage", KeyKind::Float, Some("V")),
+    ("parameters.battery_resistance", KeyKind::Float, Some("Ohm")),
+    (
+        "parameters.armature_resistance",
+        KeyKind::Float,
+        Some("Ohm"),
+    ),
+    ("parameters.torque_constant", KeyKind::Float, Some("N*m/A")),
+    ("parameters.viscous_friction", KeyKind::Float, Some("N*m*s")),
+    ("parameters.mass", KeyKind::Float, Some("kg")),
+    ("parameters.tire_radius", KeyKind::Float, Some("m")),
+    ("parameters.ratio_min", KeyKind::Float, None),
+    ("parameters.ratio_max", KeyKind::Float, None),
+    ("parameters.brake_torque", KeyKind::Float, Some("N*m")),
+    ("parameters.delta", KeyKind::Float, Some("rad/s")),
+];
+
+/// The profile's points: the one array key, listed after the rest.
+const PROFILE_POINTS: (&str, KeyKind, Option<&str>) = ("profile.points", KeyKind::Array, None);
+
+fn lookup(key: &str) -> Option<(&'static str, KeyKind, Option<&'static str>)> {
+    KEYS.iter()
+        .chain(std::iter::once(&PROFILE_POINTS))
+        .find(|(k, _, _)| *k == key)
+        .copied()
+}
+
+/// Every key that [`set_key`] accepts, in the order of a scenario file.
+pub fn valid_keys() -> impl Iterator<Item = &'static str> {
+    KEYS.iter()
+        .chain(std::iter::once(&PROFILE_POINTS))
+        .map(|(k, _, _)| *k)
+}
+
+/// The kind of a key's value, or `None` for an unknown key.
+pub fn kind(key: &str) -> Option<KeyKind> {
+    lookup(key).map(|(_, kind, _)| kind)
+}
+
+/// The SI unit of a key's value (`"kg"` for `parameters.mass`), if it has one.
+pub fn unit(key: &str) -> Option<&'static str> {
+    lookup(key).and_then(|(_, _, unit)| unit)
+}
+
+/// An unknown key: the error names it and lists the valid ones.
+fn unknown_key(key: &str) -> Error {
+    let keys: Vec<&str> = valid_keys().collect();
+    Error::invalid(
+        "scenario key",
+        key,
+        format!("no such key; the keys are {}", keys.join(", ")),
+    )
+}
+
+/// `value` as the key's kind wants it: integers widen to floats, anything else that does
+/// not fit is an error naming the key.
+fn coerce(key: &str, kind: KeyKind, value: toml::Value) -> Result<toml::Value> {
+    use toml::Value as V;
+    let wanted = match kind {
+        KeyKind::Float => "a number",
+        KeyKind::Integer => "a whole number",
+        KeyKind::Text => "a string",
+        KeyKind::Array => "an array",
+    };
+    match (kind, value) {
+        (KeyKind::Float, V::Integer(i)) => Ok(V::Float(i as f64)),
+        (KeyKind::Float, v @ V::Float(_))
+        | (KeyKind::Integer, v @ V::Integer(_))
+        | (KeyKind::Text, v @ V::String(_))
+        | (KeyKind::Array, v @ V::Array(_)) => Ok(v),
+        (_, v) => Err(Error::invalid(key, &v, format!("must be {wanted}"))),
+    }
+}
+
+/// The TOML form of a scenario, to set keys on and rebuild from.
+#[derive(Debug, Clone)]
+pub struct ScenarioForm {
+    table: toml::Table,
+}
+
+impl ScenarioForm {
+    /// The form of `scenario`.
+    pub fn new(scenario: &Scenario) -> Result<Self> {
+        let text = scenario.to_toml();
+        let table = toml::from_str(&text).map_err(|e| Error::ScenarioFile {
+            path: "<scenario>".into(),
+            message: e.message().to_string(),
+        })?;
+        Ok(ScenarioForm { table })
+    }
+
+    /// The scenario with every `(key, value)` set, validated as a file would be. Errors name
+    /// the key (and, for an unknown key, list the valid ones).
+    pub fn with<'a>(
+        &self,
+        assignments: impl IntoIterator<Item = (&'a str, &'a toml::Value)>,
+    ) -> Result<Scenario> {
+        let mut table = self.table.clone();
+        let mut set: Vec<&str> = Vec::new();
+        for (key, value) in assignments {
+            let (name, kind, _) = lookup(key).ok_or_else(|| unknown_key(key))?;
+            let value = coerce(name, kind, value.clone())?;
+            match name.split_once('.') {
+                None => {
+                    table.insert(name.into(), value);
+                }
+                Some((section, leaf)) => {
+                    let entry = table
+                        .entry(section)
+                        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+                    match entry {
+                        toml::Value::Table(t) => {
+                            t.insert(leaf.into(), value);
+                        }
+                        other => {
+                            *other =
+                                toml::Value::Table([(leaf.into(), value)].into_iter().collect())
+                        }
+                    }
+                }
+            }
+            set.push(name);
+        }
+        let text = toml::to_string(&table).map_err(|e| Error::ScenarioFile {
+            path: "<scenario>".into(),
+            message: e.to_string(),
+        })?;
+        Scenario::from_toml_str(&text).map_err(|e| explain(e, &set))
+    }
+}
+
+/// A parse error of the rebuilt form names a line of a file nobody wrote: keep the parser's
+/// message and name the key instead.
+fn explain(error: Error, keys: &[&str]) -> Error {
+    match error {
+        Error::ScenarioFile { message, .. } => {
+            // describe_toml_error's form: "<where>: `<source line>`: <message>".
+            let (line, reason) = match message.split_once("`: ") {
+                Some((head, reason)) => (head.rsplit_once('`').map(|(_, l)| l), reason),
+                None => (None, message.as_str()),
+            };
+            let name = line
+                .and_then(|l| {
+                    let leaf = l.split('=').next()?.trim();
+                    keys.iter()
+                        .find(|k| k.rsplit('.').next() == Some(leaf))
+                        .copied()
+                })
+                .map(str::to_string)
+                .unwrap_or_else(|| keys.join(", "));
+            let value = line
+                .and_then(|l| l.split_once('=').map(|(_, v)| v.trim().to_string()))
+                .unwrap_or_default();
+            Error::invalid(name, value, reason.trim())
+        }
+        other => other,
+    }
+}
+
+/// `scenario` with `key` set to `value`, validated as a file would be.
+pub fn set_key(scenario: &Scenario, key: &str, value: toml::Value) -> Result<Scenario> {
+    ScenarioForm::new(scenario)?.with([(key, &value)])
+}
+
+/// Split `KEY=VALUE` (as `--set` takes it): the value is read as a TOML value (`250`,
+/// `1e-3`, `"consistent"`, `[[0.0, 0.0], [10.0, 45.0]]`), and a bare word that is not one
+/// (`consistent`) as a string. The key is checked against [`valid_keys`].
+pub fn parse_assignment(text: &str) -> Result<(String, toml::Value)> {
+    let (key, value) = text
+        .split_once('=')
+        .ok_or_else(|| Error::invalid("assignment", text, "must be KEY=VALUE"))?;
+    let key = key.trim();
+    if lookup(key).is_none() {
+        return Err(unknown_key(key));
+    }
+    let value = value.trim();
+    if value.is_empty() {
+        return Err(Error::invalid(key, "(empty)", "needs a value after '='"));
+    }
+    if value.contains(['\n', '\r']) {
+        return Err(Error::invalid(
+            key,
+            value.escape_debug(),
+            "must be one line",
+        ));
+    }
+    Ok((key.to_string(), parse_value(value)))
+}
+
+/// A TOML value, or else the text as a string.
+fn parse_value(text: &str) -> toml::Value {
+    toml::from_str::<toml::Table>(&format!("v = {text}"))
+        .ok()
+        .filter(|t| t.len() == 1)
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(text.to_string()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{BatteryVoltage, Params};
+
+    #[test]
+    fn every_key_of_a_scenario_file_is_settable() {
+        // The keys of the seed's TOML form (and t_end, which it omits) are exactly the list.
+        let table: toml::Table = toml::from_str(&Scenario::seed().to_toml()).unwrap();
+        let mut found = vec!["t_end".to_string()];
+        for (k, v) in &table {
+            match v {
+                toml::Value::Table(t) => found.extend(t.keys().map(|leaf| format!("{k}.{leaf}"))),
+                _ => found.push(k.clone()),
+            }
+        }
+        found.sort();
+        let mut listed: Vec<String> = valid_keys().map(String::from).collect();
+        listed.sort();
+        assert_eq!(found, listed);
+    }
+
+    #[test]
+    fn every_physical_parameter_has_its_unit() {
+        for key in valid_keys().filter(|k| k.starts_with("parameters.")) {
+            let leaf = &key["parameters.".len()..];
+            let dimensionless = leaf.starts_with("ratio_");
+            assert_eq!(unit(key).is_none(), dimensionless, "{key}");
+        }
+    }
+
+    #[test]
+    fn keys_set_each_part_of_a_scenario() {
+        let seed = Scenario::seed();
+        let s = set_key(&seed, "parameters.mass", toml::Value::Integer(250)).unwrap();
+        assert_eq!(
+            s.params,
+            Params {
+                mass: 250.0,
+                ..Params::default()
+            }
+        );
+        let s = set_key(&seed, "battery_voltage", "consistent".into()).unwrap();
+        assert_eq!(s.variants.battery_voltage, BatteryVoltage::Consistent);
+        let s = set_key(&seed, "cycles", 3.into()).unwrap();
+        assert_eq!(s.cycles, 3);
+        let s = set_key(&seed, "t_end", 30.0.into()).unwrap();
+        assert_eq!(s.t_end, Some(30.0));
+        assert_eq!(s.horizon().unwrap(), (0.0, 30.0));
+        let (k, v) = parse_assignment("profile.points = [[0.0, 0.0], [10.0, 45.0]]").unwrap();
+        let s = set_key(&seed, &k, v).unwrap();
+        assert_eq!(
+            s.profile.points().collect::<Vec<_>>(),
+            [(0.0, 0.0), (10.0, 45.0)]
+        );
+        // Everything else stays as it was.
+        let s = set_key(&seed, "parameters.delta", 0.01.into()).unwrap();
+        assert_eq!(
+            Scenario {
+                params: Params::default(),
+                ..s.clone()
+            },
+            seed
+        );
+    }
+
+    #[test]
+    fn bad_keys_and_values_are_one_line_naming_the_key() {
+        let seed = Scenario::seed();
+        let cases: [(&str, toml::Value, &[&str]); 6] = [
+            (
+                "parameters.mas",
+                1.0.into(),
+                &["parameters.mas", "parameters.mass", "t_end"],
+            ),
+            ("parameters.mass", (-1.0).into(), &["mass", "> 0"]),
+            (
+                "parameters.mass",
+                "heavy".into(),
+                &["parameters.mass", "number"],
+            ),
+            ("cycles", 1.5.into(), &["cycles", "whole number"]),
+            (
+                "battery_voltage",
+                "sideways".into(),
+                &["battery_voltage", "sideways", "consistent"],
+            ),
+            ("t_end", 100.0.into(), &["t_end", "profile"]),
+        ];
+        for (key, value, needles) in cases {
+            let err = set_key(&seed, key, value).unwrap_err().to_string();
+            assert!(!err.contains('\n'), "{err}");
+            for n in needles {
+                assert!(err.contains(n), "{key}: {err:?} lacks {n:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn assignments_read_toml_values_and_bare_words() {
+        use toml::Value as V;
+        let cases = [
+            ("parameters.mass=250", V::Integer(250)),
+            ("parameters.delta = 1e-3", V::Float(1e-3)),
+            ("battery_voltage=consistent", V::String("consistent".into())),
+            ("cutoff=\"non-positive\"", V::String("non-positive".into())),
+        ];
+        for (text, want) in cases {
+            assert_eq!(parse_assignment(text).unwrap().1, want, "{text}");
+        }
+        for bad in ["parameters.mass", "mass=1", "parameters.mass=", "name=a\nb"] {
+            let err = parse_assignment(bad).unwrap_err().to_string();
+            assert!(!err.contains('\n'), "{err}");
+        }
+        // Text that is not one TOML value is one string, not a second key.
+        let (_, v) = parse_assignment("name=1 x = 2").unwrap();
+        assert_eq!(v, V::String("1 x = 2".into()));
+    }
+}
