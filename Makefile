@@ -9,7 +9,7 @@ SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Debian's packages for the CVODE backend: SUNDIALS' headers and libraries, libclang for bindgen.
 DEB_PACKAGES := libsundials-dev libclang-dev valgrind
 
-.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck memcheck-run fuzz analysis analysis-check
+.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck memcheck-run fuzz analysis analysis-check test-slurm
 
 deps:
 	@if [ ! -f /usr/include/sundials/sundials_config.h ] || [ ! -f /usr/include/cvode/cvode.h ] \
@@ -51,3 +51,9 @@ analysis: deps
 
 analysis-check:
 	$(CARGO) run --release --quiet --example analysis -- --check
+
+# A real one-node Slurm cluster (slurm-wlm, munge; installed if missing) runs a sweep as a
+# 4-task job array through scripts/slurm-sweep.sh; the merge must equal the unsharded sweep,
+# and pyarrow (in a venv) must read the Parquet back equal to the CSV. Needs root.
+test-slurm: deps
+	scripts/test-slurm.sh

@@ -329,8 +329,8 @@ impl Plan {
                 },
                 unit: match a.target {
                     AxisTarget::Scenario => scenario_keys::unit(&a.key).map(String::from),
-                    AxisTarget::Atol => Some("SI".into()),
-                    AxisTarget::Solver | AxisTarget::Rtol => None,
+                    // atol is in each state's own unit.
+                    AxisTarget::Solver | AxisTarget::Rtol | AxisTarget::Atol => None,
                 },
             })
             .collect()
