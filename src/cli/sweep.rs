@@ -211,7 +211,7 @@ mod with_sweep {
             );
         }
         let bar = std::io::stderr().is_terminal().then(|| {
-            let bar = indicatif::ProgressBar::new(0);
+            let bar = indicatif::ProgressBar::new(shard.ids(plan.total_runs()).count() as u64);
             bar.set_style(
                 indicatif::ProgressStyle::with_template(
                     "{msg} [{bar:40}] {pos}/{len} runs, {per_sec}, ETA {eta}",
@@ -230,11 +230,11 @@ mod with_sweep {
             |row| checkpoint.append(row),
             |done, total| {
                 if let Some(b) = &bar {
-                    if b.length() != Some(total) {
-                        b.set_length(total);
-                        b.reset_eta();
-                    }
+                    b.set_length(total);
                     b.set_position(done);
+                    if done == resumed {
+                        b.reset_eta(); // runs resumed from the checkpoint took no time here
+                    }
                 }
             },
         );
