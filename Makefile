@@ -15,7 +15,7 @@ VENDORED_TARGET ?= target/vendored
 # bindgen, cmake for the vendored SUNDIALS 7 build, valgrind for the memcheck.
 DEB_PACKAGES := libsundials-dev libclang-dev cmake valgrind
 
-.PHONY: deps run test test-default test-vendored test-no-sundials bench-build bench memcheck memcheck-run lint fuzz analysis analysis-check
+.PHONY: deps run test test-default test-vendored test-no-sundials bench-build bench memcheck memcheck-run lint fuzz analysis analysis-check test-slurm
 
 deps:
 	@if [ ! -f /usr/include/sundials/sundials_config.h ] || [ ! -f /usr/include/cvodes/cvodes.h ] \
@@ -76,3 +76,9 @@ analysis: deps
 
 analysis-check:
 	$(CARGO) run --release --quiet --example analysis -- --check
+
+# A real one-node Slurm cluster (slurm-wlm, munge; installed if missing) runs a sweep as a
+# 4-task job array through scripts/slurm-sweep.sh; the merge must equal the unsharded sweep,
+# and pyarrow (in a venv) must read the Parquet back equal to the CSV. Needs root.
+test-slurm: deps
+	scripts/test-slurm.sh

@@ -22,8 +22,10 @@
 //! - [`sim`]: a scenario run end to end — the backend chosen and configured
 //!   (`sim/backend.rs`), the observers that record the trajectory, the event log and the
 //!   peaks (`sim/observers/`); [`study`]: work-precision and δ studies.
-//! - [`scenario`]: built-in and TOML scenarios; [`report`] and [`plot`]: CSV, JSON, text
-//!   and SVG output.
+//! - [`scenario`]: built-in and TOML scenarios, and [`scenario_keys`], any of their keys set
+//!   by name; [`report`] and `plot` (feature `plots`): CSV, JSON, text and SVG output;
+//! - `sweep` (feature `sweep`, on by default): thousands of variants in parallel, their
+//!   results as one Parquet or CSV table.
 //!
 //! Where to add things: a backend is a module implementing [`ode::Integrator`] plus its arm
 //! in `sim/backend.rs`; an output is an [`ode::Observer`] in `sim/observers/`; a model mode
@@ -67,9 +69,12 @@ pub mod report;
 pub mod rk45;
 pub mod rodas;
 pub mod scenario;
+pub mod scenario_keys;
 pub mod sim;
 pub mod storage;
 pub mod study;
+#[cfg(feature = "sweep")]
+pub mod sweep;
 
 pub use error::{Error, Result};
 
