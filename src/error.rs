@@ -31,7 +31,7 @@ pub enum Error {
         message: String,
     },
     /// No built-in scenario has this name, and no such file exists.
-    #[error("unknown scenario '{0}' (built-in: seed, full-stop; or give a TOML file)")]
+    #[error("unknown scenario '{0}' (built-in: seed, full-stop, realistic; or give a TOML file)")]
     UnknownScenario(String),
     /// A file could not be read or written.
     #[error("{path}: {source}")]

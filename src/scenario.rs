@@ -16,13 +16,35 @@
 //! [profile]
 //! points = [[0.0, 0.0], [2.0, 0.0], [12.0, 45.0]]   # [t (s), θ (deg)] rows
 //! ```
+//!
+//! The elements of MODEL.md §8.4–8.7 are off unless the file switches them on:
+//!
+//! ```toml
+//! brake_friction = "stick-slip" # or "saturated" (the default)
+//! current_limit = 16.0          # A, traction; leave out for no limit
+//! regen_current_limit = 16.0    # A, regeneration
+//!
+//! [road_load]                   # any subset; SI units
+//! rolling_coefficient = 0.015
+//! drag_area = 0.6               # C_d·A, m²
+//! air_density = 1.2             # kg/m³
+//! grade = 0.0                   # rad, positive uphill
+//!
+//! [battery]
+//! model = "thevenin"            # or "capacitor"
+//! ocv = "nmc-13s"               # or [[soc, volts], ...]
+//! rc = [[0.0043, 7000.0]]       # [R (Ω), C (F)] pairs
+//! ```
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::model::{BatteryVoltage, Cutoff, Params, StickProfile, Variants};
+use crate::model::{
+    Battery, BatteryTable, BrakeFriction, BatteryVoltage, CurrentLimit, Cutoff, Elements, Params,
+    RcPair, RoadLoad, StickProfile, Thevenin, Variants,
+};
 
 /// A complete, validated description of one drive.
 #[derive(Debug, Clone, PartialEq)]
@@ -41,6 +63,8 @@ pub struct Scenario {
     pub cycles: u32,
     /// End of the horizon (default: the end of the repeated profile).
     pub t_end: Option<f64>,
+    /// Road load, battery model, current limit, brake friction (MODEL.md §8.4–8.7).
+    pub elements: Elements,
 }
 
 /// The TOML form of a scenario.
@@ -59,10 +83,24 @@ struct ScenarioFile {
     cycles: i64,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     t_end: Option<f64>,
+    #[serde(default, skip_serializing_if = "is_saturated")]
+    brake_friction: BrakeFriction,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    current_limit: Option<f64>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    regen_current_limit: Option<f64>,
     #[serde(default)]
     parameters: Params,
     #[serde(default)]
     profile: Option<ProfileTable>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    road_load: Option<RoadLoad>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    battery: Option<BatteryTable>,
+}
+
+fn is_saturated(b: &BrakeFriction) -> bool {
+    *b == BrakeFriction::Saturated
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -76,7 +114,7 @@ fn one() -> i64 {
 }
 
 /// Names of the built-in scenarios.
-pub const BUILTIN_NAMES: [&str; 2] = ["seed", "full-stop"];
+pub const BUILTIN_NAMES: [&str; 3] = ["seed", "full-stop", "realistic"];
 
 impl Scenario {
     /// The case study as printed: the default drive, battery voltage `seed`, cutoff `zero`.
@@ -91,6 +129,7 @@ impl Scenario {
             profile: StickProfile::seed(),
             cycles: 1,
             t_end: None,
+            elements: Elements::default(),
         }
     }
 
@@ -108,11 +147,44 @@ impl Scenario {
         }
     }
 
+    /// The seed drive as a vehicle: `full-stop`'s fixes and all four elements of MODEL.md
+    /// §8.4–8.7 at plausible values (MODEL.md §10.1 gives their sources): road load with
+    /// C_rr 0.015 and C_dA 0.6 m²; a 13s NMC pack (the built-in OCV table) at 45 % SOC, 48.1 V,
+    /// with R0 2.9 mΩ and one RC pair of 4.3 mΩ, 7000 F (τ = 30 s); the controller limited to
+    /// 16 A both ways, the motor's maximum-power current; stick–slip brakes.
+    pub fn realistic() -> Self {
+        let ocv = crate::model::OcvTable::builtin("nmc-13s", crate::model::Interpolation::Pchip)
+            .expect("the built-in OCV table is valid");
+        Scenario {
+            name: "realistic".into(),
+            description: "the seed drive with road load, a Thevenin 13s NMC battery, a 16 A current limit and stick-slip brakes".into(),
+            elements: Elements {
+                road_load: Some(RoadLoad::default()),
+                battery: Battery::Thevenin(Thevenin {
+                    ocv,
+                    r0: Some(0.0029),
+                    rc: vec![RcPair {
+                        resistance: 0.0043,
+                        capacitance: 7000.0,
+                    }],
+                    initial_soc: crate::model::battery::DEFAULT_INITIAL_SOC,
+                }),
+                current_limit: CurrentLimit {
+                    traction: Some(16.0),
+                    regen: Some(16.0),
+                },
+                brake_friction: BrakeFriction::StickSlip,
+            },
+            ..Scenario::full_stop()
+        }
+    }
+
     /// A built-in scenario by name.
     pub fn builtin(name: &str) -> Option<Self> {
         match name {
             "seed" => Some(Scenario::seed()),
             "full-stop" => Some(Scenario::full_stop()),
+            "realistic" => Some(Scenario::realistic()),
             _ => None,
         }
     }
@@ -170,6 +242,18 @@ impl Scenario {
                 StickProfile::new(&points)?
             }
         };
+        let elements = Elements {
+            road_load: file.road_load,
+            battery: match &file.battery {
+                None => Battery::Capacitor,
+                Some(table) => table.to_battery()?,
+            },
+            current_limit: CurrentLimit {
+                traction: file.current_limit,
+                regen: file.regen_current_limit,
+            },
+            brake_friction: file.brake_friction,
+        };
         let cycles = u32::try_from(file.cycles)
             .ok()
             .filter(|c| *c >= 1)
@@ -185,6 +269,7 @@ impl Scenario {
             profile,
             cycles,
             t_end: file.t_end,
+            elements,
         };
         scenario.validate()?;
         Ok(scenario)
@@ -193,6 +278,7 @@ impl Scenario {
     /// Check parameters, the repeated profile and the horizon.
     pub fn validate(&self) -> Result<()> {
         self.params.validate()?;
+        self.elements.validate()?;
         let profile = self.drive_profile()?;
         if let Some(t_end) = self.t_end {
             if !t_end.is_finite() {
@@ -233,10 +319,18 @@ impl Scenario {
             cutoff: self.variants.cutoff,
             cycles: i64::from(self.cycles),
             t_end: self.t_end,
+            brake_friction: self.elements.brake_friction,
+            current_limit: self.elements.current_limit.traction,
+            regen_current_limit: self.elements.current_limit.regen,
             parameters: self.params.clone(),
             profile: Some(ProfileTable {
                 points: self.profile.points().map(|(t, a)| vec![t, a]).collect(),
             }),
+            road_load: self.elements.road_load,
+            battery: match self.elements.battery {
+                Battery::Capacitor => None,
+                ref b => Some(BatteryTable::from_battery(b)),
+            },
         };
         toml::to_string(&file).unwrap_or_else(|e| format!("# cannot serialise scenario: {e}\n"))
     }

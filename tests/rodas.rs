@@ -354,7 +354,7 @@ fn ev_segment_at_constant_stick_matches_the_matrix_exponential() {
     ]);
     let exact = (aug * 10.0).exp() * DVector::from_column_slice(&[0.0, 0.0, 0.0, 1.0]);
     let model = model_on(&[(0.0, theta), (10.0, theta)], Variants::default());
-    let y0 = model.inner().initial_state();
+    let y0: [f64; N_STATES] = model.inner().initial_state().try_into().unwrap();
     let mut integ = Rodas::new_fixed(model, 0.0, &y0, &config(1e-12, 1e-12)).unwrap();
     run_to(&mut integ, 10.0).unwrap();
     for (k, name) in [
@@ -430,7 +430,7 @@ fn ev_brake_band_is_integrated_with_few_steps() {
 #[test]
 fn ev_ramp_matches_rk45_at_tight_tolerance() {
     let model = model_on(&[(0.0, 0.0), (10.0, 45.0)], Variants::default());
-    let y0 = model.inner().initial_state();
+    let y0: [f64; N_STATES] = model.inner().initial_state().try_into().unwrap();
     let mut rk = Rk45::new(
         model.clone(),
         0.0,

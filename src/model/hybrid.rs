@@ -1,11 +1,24 @@
 //! The model's discrete side: the drive's segments are the pieces of the schedule, each
-//! freezing the modes (MODEL.md, "Discrete modes are frozen per segment"); the brake's
-//! saturation edges are the root functions of the braking mode, and each crossing restarts
-//! the integration, since the right-hand side's derivative jumps there.
+//! freezing the stick's modes (MODEL.md, "Discrete modes are frozen per segment"); inside a
+//! segment the elements add modes of their own — the controller at or below its current
+//! limits, the wheel sliding or stuck — and the active root functions are a list the model
+//! rebuilds whenever a mode changes (on entering a piece and at every event), each with its
+//! direction and its meaning for the event log. Every crossing restarts the integration.
+//!
+//! | root function | active | crossing | logged as |
+//! |---|---|---|---|
+//! | ω_w/δ ∓ 1 | brakes applied, saturated law | either way | `band-entry` / `band-exit` |
+//! | v/δ_v ∓ 1 | road load, saturated rolling | either way | `rolling-band-entry` / `-exit` |
+//! | i_u − I | connected, below the traction limit / at it | rising / falling | `current-limit-entry` / `-exit` |
+//! | i_u + I_r | connected, below the regenerative limit / at it | falling / rising | `current-limit-entry` / `-exit` |
+//! | ω_w | stick–slip, sliding forward / backward | falling / rising | `wheel-stuck` or `wheel-reversed` |
+//! | T_drive ∓ T_dry | stick–slip, stuck | rising / falling | `wheel-released` |
 
 use serde::Serialize;
 
-use super::{Boundary, EvModel};
+use super::brakes::{BrakeFriction, Sense, WheelMode};
+use super::limits::LimitMode;
+use super::{Boundary, EvModel, MOMENTUM};
 use crate::ode::events::Event;
 use crate::ode::{Direction, EventAction, HybridSystem};
 
@@ -21,6 +34,20 @@ pub enum EventKind {
     BandEntry,
     /// ω_w leaves the saturation band.
     BandExit,
+    /// v enters the rolling sign's band |v| < δ_v.
+    RollingBandEntry,
+    /// v leaves the rolling band.
+    RollingBandExit,
+    /// The armature current reaches a limit (edge +1: traction, −1: regeneration).
+    CurrentLimitEntry,
+    /// The unconstrained current falls back inside the limits.
+    CurrentLimitExit,
+    /// ω_w reaches 0 and the static test holds: the wheel sticks.
+    WheelStuck,
+    /// ω_w reaches 0 and the static test fails: the wheel slides on the other way.
+    WheelReversed,
+    /// The static test fails while stuck: the wheel slides (edge +1 forward, −1 backward).
+    WheelReleased,
 }
 
 impl std::fmt::Display for EventKind {
@@ -30,17 +57,24 @@ impl std::fmt::Display for EventKind {
             EventKind::ZeroCrossing => "zero-crossing",
             EventKind::BandEntry => "band-entry",
             EventKind::BandExit => "band-exit",
+            EventKind::RollingBandEntry => "rolling-band-entry",
+            EventKind::RollingBandExit => "rolling-band-exit",
+            EventKind::CurrentLimitEntry => "current-limit-entry",
+            EventKind::CurrentLimitExit => "current-limit-exit",
+            EventKind::WheelStuck => "wheel-stuck",
+            EventKind::WheelReversed => "wheel-reversed",
+            EventKind::WheelReleased => "wheel-released",
         })
     }
 }
 
-/// An edge of the brake's saturation band.
+/// An edge of a band, a side of the current limit or a sense of sliding.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum BandEdge {
-    /// ω_w = +δ.
+    /// ω_w = +δ (v = +δ_v; the traction limit; forward).
     Upper,
-    /// ω_w = −δ.
+    /// ω_w = −δ (v = −δ_v; the regenerative limit; backward).
     Lower,
 }
 
@@ -52,24 +86,85 @@ impl BandEdge {
             BandEdge::Lower => -1,
         }
     }
+
+    fn of(sense: Sense) -> Self {
+        match sense {
+            Sense::Forward => BandEdge::Upper,
+            Sense::Backward => BandEdge::Lower,
+        }
+    }
+}
+
+/// What a root function measures (MODEL.md §7.4, §8.4–8.7).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RootKind {
+    /// ω_w/δ − 1.
+    BrakeUpper,
+    /// ω_w/δ + 1.
+    BrakeLower,
+    /// v/δ_v − 1.
+    RollingUpper,
+    /// v/δ_v + 1.
+    RollingLower,
+    /// i_u − current_limit.
+    CurrentTraction,
+    /// i_u + regen_current_limit.
+    CurrentRegen,
+    /// ω_w.
+    WheelStop,
+    /// T_drive − T_dry.
+    ReleaseForward,
+    /// T_drive + T_dry.
+    ReleaseBackward,
+}
+
+/// An active root function and the crossings that count.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(super) struct Root {
+    pub kind: RootKind,
+    pub direction: Direction,
 }
 
 impl EvModel {
-    /// What a crossing of the current mode's root functions means: root 0 is the upper edge
-    /// ω_w/δ − 1, root 1 the lower edge ω_w/δ + 1.
-    pub fn classify(&self, event: &Event) -> (EventKind, BandEdge) {
-        let (edge, entering) = match (event.index, event.direction) {
-            (0, Direction::Decreasing) => (BandEdge::Upper, true),
-            (0, _) => (BandEdge::Upper, false),
-            (_, Direction::Increasing) => (BandEdge::Lower, true),
-            (_, _) => (BandEdge::Lower, false),
+    /// The active root functions, in order.
+    pub fn active_roots(&self) -> impl Iterator<Item = (RootKind, Direction)> + '_ {
+        self.roots.iter().map(|r| (r.kind, r.direction))
+    }
+
+    /// What a crossing of the current mode's root functions means, with `y` at the crossing
+    /// (the static test at a wheel stop needs the state). Band events give the edge; limit
+    /// events the side; wheel reversals and releases the new sense of sliding.
+    pub fn classify(&self, t: f64, y: &[f64], event: &Event) -> (EventKind, Option<BandEdge>) {
+        let Some(root) = self.roots.get(event.index) else {
+            return (EventKind::BandEntry, None);
         };
-        let kind = if entering {
-            EventKind::BandEntry
-        } else {
-            EventKind::BandExit
-        };
-        (kind, edge)
+        let rising = event.direction == Direction::Increasing;
+        match root.kind {
+            RootKind::BrakeUpper => (band(!rising, false), Some(BandEdge::Upper)),
+            RootKind::BrakeLower => (band(rising, false), Some(BandEdge::Lower)),
+            RootKind::RollingUpper => (band(!rising, true), Some(BandEdge::Upper)),
+            RootKind::RollingLower => (band(rising, true), Some(BandEdge::Lower)),
+            RootKind::CurrentTraction | RootKind::CurrentRegen => {
+                let edge = if root.kind == RootKind::CurrentTraction {
+                    BandEdge::Upper
+                } else {
+                    BandEdge::Lower
+                };
+                let kind = if self.limit == LimitMode::Linear {
+                    EventKind::CurrentLimitEntry
+                } else {
+                    EventKind::CurrentLimitExit
+                };
+                (kind, Some(edge))
+            }
+            RootKind::WheelStop => match self.after_wheel_stop(t, y) {
+                WheelMode::Sliding(sense) => (EventKind::WheelReversed, Some(BandEdge::of(sense))),
+                _ => (EventKind::WheelStuck, None),
+            },
+            RootKind::ReleaseForward => (EventKind::WheelReleased, Some(BandEdge::Upper)),
+            RootKind::ReleaseBackward => (EventKind::WheelReleased, Some(BandEdge::Lower)),
+        }
     }
 
     /// What starts segment `k`: a breakpoint of the profile or a zero crossing of θ.
@@ -79,6 +174,93 @@ impl EvModel {
             Boundary::Breakpoint => EventKind::Breakpoint,
         }
     }
+
+    /// The wheel's mode after ω_w reaches 0 at `(t, y)`: stuck if |T_drive| ≤ T_dry, else
+    /// sliding the way T_drive pushes.
+    fn after_wheel_stop(&self, t: f64, y: &[f64]) -> WheelMode {
+        match self.x_point_in(t, y, WheelMode::Stuck) {
+            Ok(pt) if pt.t_drive.abs() > self.dry_torque() => WheelMode::Sliding(Sense::of(pt.t_drive)),
+            _ => WheelMode::Stuck,
+        }
+    }
+
+    /// Decide the elements' modes from the state at the start of a piece: the controller's
+    /// from the unconstrained current, the wheel's from the sign of p11 — or, at rest, from
+    /// the static test — and rebuild the root list.
+    pub(super) fn decide_modes(&mut self, t: f64, y: &[f64]) {
+        self.limit = LimitMode::Linear;
+        self.wheel = WheelMode::Free;
+        if self.ext.stick_slip && self.dry_torque() > 0.0 {
+            self.wheel = match y[MOMENTUM] {
+                p if p > 0.0 => WheelMode::Sliding(Sense::Forward),
+                p if p < 0.0 => WheelMode::Sliding(Sense::Backward),
+                _ => WheelMode::Stuck,
+            };
+        }
+        if self.mode.battery_connected
+            && self.limits_current()
+            && let Ok(pt) = self.x_point(t, y)
+        {
+            if self.ext.limit_traction.is_some_and(|i| pt.i_u >= i) {
+                self.limit = LimitMode::Traction;
+            } else if self.ext.limit_regen.is_some_and(|i| pt.i_u <= -i) {
+                self.limit = LimitMode::Regen;
+            }
+        }
+        if self.wheel == WheelMode::Stuck {
+            self.wheel = self.after_wheel_stop(t, y);
+        }
+        self.rebuild_roots();
+    }
+
+    /// The root functions the current modes make active.
+    fn rebuild_roots(&mut self) {
+        use Direction::{Decreasing, Either, Increasing};
+        let push = |roots: &mut Vec<Root>, kind, direction| roots.push(Root { kind, direction });
+        let roots = &mut self.roots;
+        roots.clear();
+        let saturated = self.elements.brake_friction == BrakeFriction::Saturated;
+        if self.mode.brakes_applied && saturated {
+            push(roots, RootKind::BrakeUpper, Either);
+            push(roots, RootKind::BrakeLower, Either);
+        }
+        if self.elements.road_load.is_some() && saturated {
+            push(roots, RootKind::RollingUpper, Either);
+            push(roots, RootKind::RollingLower, Either);
+        }
+        if self.mode.battery_connected {
+            match self.limit {
+                LimitMode::Linear => {
+                    if self.ext.limit_traction.is_some() {
+                        push(roots, RootKind::CurrentTraction, Increasing);
+                    }
+                    if self.ext.limit_regen.is_some() {
+                        push(roots, RootKind::CurrentRegen, Decreasing);
+                    }
+                }
+                LimitMode::Traction => push(roots, RootKind::CurrentTraction, Decreasing),
+                LimitMode::Regen => push(roots, RootKind::CurrentRegen, Increasing),
+            }
+        }
+        match self.wheel {
+            WheelMode::Free => {}
+            WheelMode::Sliding(Sense::Forward) => push(roots, RootKind::WheelStop, Decreasing),
+            WheelMode::Sliding(Sense::Backward) => push(roots, RootKind::WheelStop, Increasing),
+            WheelMode::Stuck => {
+                push(roots, RootKind::ReleaseForward, Increasing);
+                push(roots, RootKind::ReleaseBackward, Decreasing);
+            }
+        }
+    }
+}
+
+fn band(entering: bool, rolling: bool) -> EventKind {
+    match (entering, rolling) {
+        (true, false) => EventKind::BandEntry,
+        (false, false) => EventKind::BandExit,
+        (true, true) => EventKind::RollingBandEntry,
+        (false, true) => EventKind::RollingBandExit,
+    }
 }
 
 impl HybridSystem for EvModel {
@@ -86,13 +268,47 @@ impl HybridSystem for EvModel {
         &self.schedule
     }
 
-    fn enter_piece(&mut self, k: usize, _y: &[f64]) {
+    fn enter_piece(&mut self, k: usize, y: &[f64]) {
         let segment = self.segments[k];
         self.set_segment(&segment);
+        self.decide_modes(segment.t0, y);
     }
 
-    /// Both band edges count both ways (entries and exits).
-    fn on_events(&mut self, _t: f64, _y: &mut [f64], _events: &[Event]) -> EventAction {
+    fn root_directions(&self) -> Vec<Direction> {
+        self.roots.iter().map(|r| r.direction).collect()
+    }
+
+    /// Band edges change nothing but the smoothness of the right-hand side. A limit crossing
+    /// switches the controller's mode; a wheel stop sets p11 to exactly 0 and sticks or
+    /// reverses by the static test; a release starts sliding. Always a restart.
+    fn on_events(&mut self, t: f64, y: &mut [f64], events: &[Event]) -> EventAction {
+        let kinds: Vec<RootKind> = events
+            .iter()
+            .filter_map(|e| self.roots.get(e.index).map(|r| r.kind))
+            .collect();
+        // The controller first: the static test reads the armature current.
+        for kind in &kinds {
+            match (kind, self.limit) {
+                (RootKind::CurrentTraction, LimitMode::Linear) => self.limit = LimitMode::Traction,
+                (RootKind::CurrentRegen, LimitMode::Linear) => self.limit = LimitMode::Regen,
+                (RootKind::CurrentTraction | RootKind::CurrentRegen, _) => {
+                    self.limit = LimitMode::Linear
+                }
+                _ => {}
+            }
+        }
+        for kind in &kinds {
+            match kind {
+                RootKind::WheelStop => {
+                    y[MOMENTUM] = 0.0;
+                    self.wheel = self.after_wheel_stop(t, y);
+                }
+                RootKind::ReleaseForward => self.wheel = WheelMode::Sliding(Sense::Forward),
+                RootKind::ReleaseBackward => self.wheel = WheelMode::Sliding(Sense::Backward),
+                _ => {}
+            }
+        }
+        self.rebuild_roots();
         EventAction::Restart
     }
 }

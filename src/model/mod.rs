@@ -1,8 +1,18 @@
 //! The electric vehicle's bond-graph model, Eqs. (13)–(14) of the case study, with the
 //! choices MODEL.md fixes: the CVT ratio map, the brake model, frozen discrete modes and the
-//! variants. The model is an [`OdeSystem`]; it does not know which backend integrates it.
+//! variants, and the optional elements of MODEL.md §8.4–8.7 (road load, a Thevenin battery, a
+//! current limit, stick–slip brakes: [`Elements`]). The model is an [`OdeSystem`]; it does
+//! not know which backend integrates it.
 //!
-//! # State vector
+//! - `road_load.rs`, `battery.rs`, `limits.rs`, `brakes.rs`: each element's parameters and
+//!   laws; `elements.rs`, which are on;
+//! - `layout.rs`: where each quantity sits in the state vector ([`Layout`]) and the inline
+//!   vector a sample keeps ([`StateVec`]);
+//! - `extended.rs`: the right-hand side, Jacobians and outputs with any element on (with all
+//!   off the case study's own code below runs, unchanged);
+//! - `hybrid.rs`: the modes, root functions and events.
+//!
+//! # State vector (every element off)
 //!
 //! | index | state | unit |
 //! |---|---|---|
@@ -27,14 +37,31 @@
 //! with native quadratures keeps them out of its Newton system; for one without, the driver
 //! presents them as states. Either way every vector the driver and the observers see is the
 //! full one, laid out as in the table.
+//!
+//! With elements on, the RC voltages of a Thevenin battery join the dynamic states after
+//! `p11`, and the elements' books follow the base quadratures ([`Layout`]); [`NET_CHARGE`]
+//! and [`MOMENTUM`] are the same in every layout.
 
+pub mod battery;
+pub mod brakes;
+mod elements;
+mod extended;
 mod hybrid;
+mod layout;
+pub mod limits;
 mod params;
 mod profile;
+pub mod road_load;
 
-pub use hybrid::{BandEdge, EventKind};
+pub use battery::{Battery, BatteryTable, Interpolation, OcvTable, RcPair, Thevenin};
+pub use brakes::{BrakeFriction, Sense, WheelMode};
+pub use elements::{Elements, ElementsOn};
+pub use hybrid::{BandEdge, EventKind, RootKind};
+pub use layout::{Layout, MAX_ENTRIES, StateVec};
+pub use limits::{CurrentLimit, LimitMode};
 pub use params::{BatteryVoltage, Cutoff, Params, Variants};
 pub use profile::{Boundary, MAX_ANGLE, Segment, StickProfile, StickSign};
+pub use road_load::RoadLoad;
 
 use nalgebra::DMatrixViewMut;
 use serde::Serialize;
@@ -60,7 +87,7 @@ pub const E_MOTOR_FRICTION: usize = 6;
 pub const E_WHEEL_FRICTION: usize = 7;
 /// Index of the energy dissipated by the brakes.
 pub const E_BRAKE: usize = 8;
-/// Number of states.
+/// Length of the state vector with every element off (states and quadratures).
 pub const N_STATES: usize = 9;
 
 /// The discrete modes, frozen over a segment (MODEL.md, "Discrete modes are frozen").
@@ -142,8 +169,50 @@ pub struct Outputs {
     pub energy_friction: f64,
     /// Energy dissipated by the brakes, J.
     pub energy_brake: f64,
-    /// Energy delivered by the battery, (q_batt,0² − q_batt²) / 2 C_b, J.
+    /// Energy delivered by the battery, J: (q_batt,0² − q_batt²) / 2 C_b for the capacitor,
+    /// ∫ OCV i_b dt for the Thevenin battery.
     pub energy_battery: f64,
+    /// Road-load force F on the vehicle, N (0 without road load).
+    pub road_load_force: f64,
+    /// Work against the road load ∫ F v dt, J.
+    pub energy_road: f64,
+    /// State of charge, 1: q_batt / Q for the capacitor, SOC for the Thevenin battery.
+    pub state_of_charge: f64,
+    /// Open-circuit voltage, V: q_batt / C_b for the capacitor, OCV(SOC) for Thevenin.
+    pub open_circuit_voltage: f64,
+    /// Voltage at the battery's terminals, e − R_s i_b (R_s: R_b or R0), V.
+    pub terminal_voltage: f64,
+    /// The RC pairs' voltages, V (0 where there is none).
+    pub rc_voltage: [f64; 2],
+    /// Energy dissipated in R0, J (Thevenin).
+    pub energy_r0: f64,
+    /// Energy dissipated in the RC pairs' resistors, J (Thevenin).
+    pub energy_rc: f64,
+    /// Energy stored in the RC pairs' capacitors, Σ ½ C_k V_k², J (Thevenin).
+    pub energy_rc_stored: f64,
+    /// The controller's mode: +1 at the traction limit, −1 at the regenerative one, 0 below.
+    pub current_limit_state: i8,
+    /// The converter's ratio i_b / i_a (1 while the battery drives the armature directly).
+    pub converter_ratio: f64,
+    /// Energy the controller passed while limiting, ∫ u_a i_a dt over the limited spans, J.
+    pub energy_controller: f64,
+    /// The wheel is stuck (stick–slip brakes).
+    pub wheel_stuck: bool,
+}
+
+impl Outputs {
+    /// The kinetic energy plus every dissipated and stored book: what the battery's energy
+    /// must equal (MODEL.md §2.5, §8).
+    pub fn energy_accounted(&self) -> f64 {
+        self.kinetic_energy
+            + self.energy_resistance
+            + self.energy_friction
+            + self.energy_brake
+            + self.energy_road
+            + self.energy_r0
+            + self.energy_rc
+            + self.energy_rc_stored
+    }
 }
 
 /// Intermediate quantities of the right-hand side at one point.
@@ -157,11 +226,23 @@ struct Point {
     brake: f64,
 }
 
-/// The EV model: parameters, variants, the drive's segments and the segment it is on.
+/// The EV model: parameters, variants, elements, the drive's segments and the segment it is
+/// on, and the modes of the elements.
 #[derive(Debug, Clone)]
 pub struct EvModel {
     params: Params,
     variants: Variants,
+    elements: Elements,
+    layout: Layout,
+    /// Every element off: the case study's own code paths run.
+    plain: bool,
+    /// The elements' constants, as the right-hand side uses them.
+    ext: extended::Constants,
+    /// The controller's and the wheel's modes.
+    limit: LimitMode,
+    wheel: WheelMode,
+    /// The active root functions of the current modes.
+    roots: Vec<hybrid::Root>,
     /// The drive's segments of constant stick sign, and their boundaries (the schedule).
     segments: Vec<Segment>,
     schedule: Vec<f64>,
@@ -204,7 +285,19 @@ impl EvModel {
         profile: &StickProfile,
         t_end: f64,
     ) -> Result<Self> {
+        EvModel::with_elements(params, variants, Elements::default(), profile, t_end)
+    }
+
+    /// As [`EvModel::with_horizon`], with the elements of `elements` on.
+    pub fn with_elements(
+        params: Params,
+        variants: Variants,
+        elements: Elements,
+        profile: &StickProfile,
+        t_end: f64,
+    ) -> Result<Self> {
         params.validate()?;
+        elements.validate()?;
         let segments = profile.segments(t_end);
         let segment = segments[0];
         let mut schedule: Vec<f64> = segments.iter().map(|s| s.t0).collect();
@@ -218,21 +311,39 @@ impl EvModel {
             delta: 1.0 / params.delta,
             ratio_per_degree: (params.ratio_max - params.ratio_min) / MAX_ANGLE,
         };
+        let ext = extended::Constants::new(&params, &elements);
+        let layout = Layout::new(
+            ext.rc_pairs(),
+            elements.road_load.is_some(),
+            elements.battery.thevenin().is_some(),
+            elements.current_limit.is_on(),
+        );
         let mut model = EvModel {
             segments,
             schedule,
             cb: params.capacitance(),
-            q10: params.initial_charge(),
+            // The Thevenin battery's charge at the start is Q · SOC0, so q_batt = q10 − Δ
+            // holds for either battery.
+            q10: ext.initial_charge(&params),
             r: params.resistance(),
             inv,
             params,
             variants,
+            plain: elements.all_off(),
+            elements,
+            layout,
+            ext,
+            limit: LimitMode::Linear,
+            wheel: WheelMode::Free,
+            roots: Vec::with_capacity(8),
             segment,
             mode: Mode::new(segment.sign, variants.cutoff),
             theta_rate: 0.0,
             theta_range: (0.0, 0.0),
         };
         model.set_segment(&segment);
+        let y0 = model.initial_state();
+        model.decide_modes(segment.t0, &y0);
         Ok(model)
     }
 
@@ -279,9 +390,35 @@ impl EvModel {
         self.mode
     }
 
-    /// The initial state: at rest, battery full, nothing accumulated.
-    pub fn initial_state(&self) -> [f64; N_STATES] {
-        [0.0; N_STATES]
+    /// The initial state: at rest, the battery at its initial charge with relaxed RC pairs,
+    /// nothing accumulated (zeros, in the layout's length).
+    pub fn initial_state(&self) -> StateVec {
+        StateVec::zeros(self.layout.len)
+    }
+
+    /// Where each quantity sits in this model's state vector.
+    pub fn layout(&self) -> &Layout {
+        &self.layout
+    }
+
+    /// The elements that are on.
+    pub fn elements(&self) -> &Elements {
+        &self.elements
+    }
+
+    /// The controller's mode (always [`LimitMode::Linear`] without a current limit).
+    pub fn limit_mode(&self) -> LimitMode {
+        self.limit
+    }
+
+    /// The wheel's dry-friction mode (always [`WheelMode::Free`] without stick–slip).
+    pub fn wheel_mode(&self) -> WheelMode {
+        self.wheel
+    }
+
+    /// Whether the armature current can differ from the battery's (a current limit is on).
+    pub fn limits_current(&self) -> bool {
+        self.elements.current_limit.is_on()
     }
 
     /// CVT ratio m(θ): m_min for θ ≤ 0, rising linearly to m_max at 45°.
@@ -336,13 +473,21 @@ impl EvModel {
         y[MOMENTUM] * self.inv.mass
     }
 
-    /// Vehicle speed and motor current at `(t, y)`.
+    /// Vehicle speed and motor (armature) current at `(t, y)`.
     pub fn speed_and_current(&self, t: f64, y: &[f64]) -> (f64, f64) {
-        (self.speed(y), self.point(t, y).current)
+        if self.plain {
+            (self.speed(y), self.point(t, y).current)
+        } else {
+            (self.speed(y), self.x_point(t, y).map_or(f64::NAN, |pt| pt.i_a))
+        }
     }
 
-    /// Every output at `(t, y)` on the current segment.
+    /// Every output at `(t, y)` (the full vector: states and quadratures) in the current
+    /// modes.
     pub fn outputs(&self, t: f64, y: &[f64]) -> Outputs {
+        if !self.plain {
+            return self.x_outputs(t, y);
+        }
         let p = &self.params;
         let pt = self.point(t, y);
         let q1 = self.q10 + y[NET_CHARGE];
@@ -376,6 +521,11 @@ impl EvModel {
             energy_friction: y[E_MOTOR_FRICTION] + y[E_WHEEL_FRICTION],
             energy_brake: y[E_BRAKE],
             energy_battery: (self.q10 * self.q10 - q_batt * q_batt) / (2.0 * self.cb),
+            state_of_charge: q_batt / p.capacity_coulombs(),
+            open_circuit_voltage: q_batt / self.cb,
+            terminal_voltage: pt.e1 - p.battery_resistance * f1,
+            converter_ratio: 1.0,
+            ..Outputs::default()
         }
     }
 
@@ -438,14 +588,19 @@ impl EvModel {
 const Q0: usize = DISTANCE;
 
 impl OdeSystem for EvModel {
-    /// The two dynamic states, `q1 − q10` and `p11`.
+    /// The dynamic states: `q1 − q10`, `p11` and the RC voltages.
     fn dim(&self) -> usize {
-        2
+        self.layout.states
     }
 
     /// Eqs. (13)–(14) in the form `q̇1 = i`, `ṗ11 = (α i − b ω_m)/(m r_t) − (b ω_w + φ)/r_t`,
     /// which expands to the printed equations.
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        if !self.plain {
+            let pt = self.x_point(t, y)?;
+            self.x_fill_states(&pt, y, dy);
+            return Ok(());
+        }
         let pt = self.point(t, y);
         self.fill_states(&pt, dy);
         Ok(())
@@ -462,6 +617,9 @@ impl OdeSystem for EvModel {
         _fy: &[f64],
         mut j: DMatrixViewMut<'_, f64>,
     ) -> CallbackResult {
+        if !self.plain {
+            return self.x_jacobian(t, y, j);
+        }
         let p = &self.params;
         let (alpha, b, rt) = (p.torque_constant, p.viscous_friction, p.tire_radius);
         let d = self.slopes(t, y);
@@ -474,24 +632,33 @@ impl OdeSystem for EvModel {
         Ok(())
     }
 
-    /// The saturation edges while the brakes are applied; no root functions otherwise.
+    /// The active root functions of the current modes (`hybrid.rs`): with every element off,
+    /// the saturation edges while the brakes are applied and none otherwise.
     fn num_roots(&self) -> usize {
-        if self.mode.brakes_applied { 2 } else { 0 }
+        self.roots.len()
     }
 
-    fn roots(&mut self, _t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
-        if self.mode.brakes_applied {
-            g.copy_from_slice(&self.saturation_edges(y));
+    fn roots(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
+        if self.plain {
+            if self.mode.brakes_applied {
+                g.copy_from_slice(&self.saturation_edges(y));
+            }
+            return Ok(());
         }
-        Ok(())
+        self.x_roots(t, y, g)
     }
 
-    /// Distance and the six charge and energy books.
+    /// Distance, the six charge and energy books, and the elements' books.
     fn num_quadratures(&self) -> usize {
-        N_STATES - Q0
+        self.layout.quadratures()
     }
 
     fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
+        if !self.plain {
+            let pt = self.x_point(t, y)?;
+            self.x_fill_quadratures(&pt, y, dq);
+            return Ok(());
+        }
         let pt = self.point(t, y);
         self.fill_quadratures(&pt, y, dq);
         Ok(())
@@ -504,6 +671,12 @@ impl OdeSystem for EvModel {
         dy: &mut [f64],
         dq: &mut [f64],
     ) -> CallbackResult {
+        if !self.plain {
+            let pt = self.x_point(t, y)?;
+            self.x_fill_states(&pt, y, dy);
+            self.x_fill_quadratures(&pt, y, dq);
+            return Ok(());
+        }
         let pt = self.point(t, y);
         self.fill_states(&pt, dy);
         self.fill_quadratures(&pt, y, dq);
@@ -523,6 +696,9 @@ impl OdeSystem for EvModel {
         _fy: &[f64],
         dfdt: &mut [f64],
     ) -> CallbackResult {
+        if !self.plain {
+            return self.x_time_derivative(t, y, dfdt);
+        }
         if let Some(r) = self.ratio_rate(t, y) {
             dfdt[NET_CHARGE] = r.di;
             dfdt[MOMENTUM] = r.dp;
@@ -535,6 +711,9 @@ impl OdeSystem for EvModel {
     }
 
     fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+        if !self.plain {
+            return self.x_quadrature_time_derivative(t, y, dgdt);
+        }
         if let Some(r) = self.ratio_rate(t, y) {
             let (i, b) = (r.i, self.params.viscous_friction);
             let (pos, neg) = (
@@ -559,6 +738,9 @@ impl OdeSystem for EvModel {
         y: &[f64],
         mut j: DMatrixViewMut<'_, f64>,
     ) -> CallbackResult {
+        if !self.plain {
+            return self.x_quadrature_jacobian(t, y, j);
+        }
         let p = &self.params;
         let b = p.viscous_friction;
         let d = self.slopes(t, y);

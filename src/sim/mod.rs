@@ -16,12 +16,12 @@ pub use backend::{
     BackendConfig, BackendSettings, CvodeSettings, Integration, MultistepMethod, RodasSettings,
     Rk45Settings, SolverKind, StepLimits, integrate,
 };
-pub use crate::model::{BandEdge, EventKind};
+pub use crate::model::{BandEdge, EventKind, StateVec};
 pub use crate::ode::JacobianSource;
 pub use observers::Peak;
 
 use crate::error::{Error, Result};
-use crate::model::{EvModel, N_STATES, Outputs};
+use crate::model::{ElementsOn, EvModel, Layout, N_STATES, Outputs};
 use crate::ode::{AbsTol, DriverOptions, Observer, Stats, Tolerances};
 use crate::scenario::Scenario;
 use observers::{EventLog, Peaks, Trajectory};
@@ -173,8 +173,8 @@ pub enum SampleKind {
 pub struct Sample {
     /// What the row is.
     pub kind: SampleKind,
-    /// The state vector (see [`crate::model`]).
-    pub state: [f64; N_STATES],
+    /// The state vector, laid out as [`Simulation::layout`] says (see [`crate::model`]).
+    pub state: StateVec,
     /// Every output at this point.
     pub out: Outputs,
 }
@@ -186,10 +186,11 @@ pub struct EventRecord {
     pub kind: EventKind,
     /// When, s.
     pub t: f64,
-    /// For band events, the edge crossed.
+    /// For band events, the edge crossed; for current-limit events the side (upper:
+    /// traction), for wheel reversals and releases the new sense (upper: forward).
     pub edge: Option<BandEdge>,
     /// The state there.
-    pub state: [f64; N_STATES],
+    pub state: StateVec,
     /// Vehicle speed there, m/s.
     pub speed: f64,
     /// Stick angle there, degrees.
@@ -207,6 +208,10 @@ pub struct Simulation {
     pub rtol: f64,
     /// Absolute tolerance used.
     pub atol: f64,
+    /// The elements that were on.
+    pub elements: ElementsOn,
+    /// Where each quantity sits in the samples' state vectors.
+    pub layout: Layout,
     /// Output grid, breakpoints (twice each) and events, in time order.
     pub samples: Vec<Sample>,
     /// Breakpoints, zero crossings and band events, in time order.
@@ -271,7 +276,14 @@ pub fn simulate(
     let backend = options.validate()?;
     let profile = scenario.drive_profile()?;
     let (t0, t_end) = scenario.horizon()?;
-    let model = EvModel::with_horizon(scenario.params.clone(), scenario.variants, &profile, t_end)?;
+    let model = EvModel::with_elements(
+        scenario.params.clone(),
+        scenario.variants,
+        scenario.elements.clone(),
+        &profile,
+        t_end,
+    )?;
+    let layout = *model.layout();
     let y0 = model.initial_state();
     let rows = ((t_end - t0) / options.output_step).ceil() as usize + 2 * model.segments().len() + 16;
 
@@ -287,6 +299,8 @@ pub fn simulate(
         solver: options.solver,
         rtol: options.rtol,
         atol: options.atol.unwrap_or(options.rtol),
+        elements: ElementsOn::from(&scenario.elements),
+        layout,
         samples: trajectory.into_samples(),
         events: log.into_events(),
         stats: run.stats,

@@ -27,7 +27,7 @@ pub fn setup(
     let model =
         EvModel::with_horizon(scenario.params.clone(), scenario.variants, &profile, t_end).unwrap();
     let segments = model.segments().to_vec();
-    let y0 = model.initial_state();
+    let y0 = model.initial_state().try_into().expect("the base layout");
     (Counted::with_quadratures_as_states(model), segments, y0)
 }
 

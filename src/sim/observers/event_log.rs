@@ -1,7 +1,8 @@
 //! The event log: segment boundaries (breakpoints and zero crossings of the stick), the
-//! brake band's entries and exits, and the end of the drive.
+//! brake band's entries and exits, the elements' events (rolling band, current limit, wheel
+//! stuck and released) and the end of the drive.
 
-use crate::model::{EvModel, EventKind, N_STATES};
+use crate::model::{EvModel, EventKind, StateVec};
 use crate::ode::{EventView, Observer, PointView, SolverError};
 use crate::sim::EventRecord;
 
@@ -25,8 +26,7 @@ impl EventLog {
         t: f64,
         y: &[f64],
     ) {
-        let mut state = [0.0; N_STATES];
-        state.copy_from_slice(y);
+        let state = StateVec::from_slice(y);
         let out = model.outputs(t, &state);
         self.events.push(EventRecord {
             kind,
@@ -48,8 +48,8 @@ impl Observer<EvModel> for EventLog {
 
     fn events(&mut self, at: &EventView<'_, EvModel>) -> Result<(), SolverError> {
         for e in at.events {
-            let (kind, edge) = at.system.classify(e);
-            self.record(at.system, kind, Some(edge), e.t, at.y);
+            let (kind, edge) = at.system.classify(e.t, at.y, e);
+            self.record(at.system, kind, edge, e.t, at.y);
         }
         Ok(())
     }

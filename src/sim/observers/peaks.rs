@@ -3,7 +3,7 @@
 
 use serde::Serialize;
 
-use crate::model::{EvModel, MOMENTUM, N_STATES, NET_CHARGE};
+use crate::model::{EvModel, MOMENTUM, NET_CHARGE, StateVec};
 use crate::ode::{EventView, Observer, PointView, SolverError, StepView};
 
 /// The largest value of a quantity over a run, and when it occurred.
@@ -73,7 +73,7 @@ impl Peaks {
     /// dp11/dt changed sign from + to − in the step: bisect on the interpolant's derivative
     /// for the maximum, and offer the speed there.
     fn locate_top_speed(&mut self, step: &StepView<'_, EvModel>) -> Result<(), SolverError> {
-        let mut d = [0.0; N_STATES];
+        let mut d = StateVec::zeros(step.y.len());
         let (mut a, mut b) = (step.t_start, step.t);
         step.dense.dense(a, 1, &mut d)?;
         if d[MOMENTUM] <= 0.0 {
@@ -109,7 +109,13 @@ impl Observer<EvModel> for Peaks {
         let Some(f) = step.f else {
             return Ok(()); // cut short by an event: the event's point is offered there
         };
-        let (v, i, accel) = (step.system.speed(step.y), f[NET_CHARGE], f[MOMENTUM]);
+        // dΔ/dt is the battery's current; with a current limit the armature's differs.
+        let i = if step.system.limits_current() {
+            step.system.speed_and_current(step.t, step.y).1
+        } else {
+            f[NET_CHARGE]
+        };
+        let (v, accel) = (step.system.speed(step.y), f[MOMENTUM]);
         self.offer(step.t, v, i);
         // A speed maximum inside the step: step ends alone would miss the top by O(h²). The
         // sign of dp/dt at the step ends comes from the model itself; only when it turns

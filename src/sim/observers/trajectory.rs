@@ -1,7 +1,7 @@
 //! The trajectory: samples on a regular output grid (interpolated inside steps), at both
 //! sides of every segment boundary, at every located event and where a failed run stopped.
 
-use crate::model::{EvModel, N_STATES, Outputs};
+use crate::model::{EvModel, Outputs, StateVec};
 use crate::ode::{EventView, Observer, PointView, SolverError, StepView};
 use crate::sim::{Sample, SampleKind};
 
@@ -54,8 +54,7 @@ impl Trajectory {
     }
 
     fn push(&mut self, model: &EvModel, kind: SampleKind, t: f64, y: &[f64]) {
-        let mut state = [0.0; N_STATES];
-        state.copy_from_slice(y);
+        let state = StateVec::from_slice(y);
         let out: Outputs = model.outputs(t, &state);
         self.samples.push(Sample { kind, state, out });
     }
@@ -66,7 +65,7 @@ impl Trajectory {
         step: &StepView<'_, EvModel>,
         avoid: [f64; 3],
     ) -> Result<(), SolverError> {
-        let mut buf = [0.0; N_STATES];
+        let mut buf = StateVec::zeros(step.y.len());
         loop {
             let g = self.grid.time();
             if g > step.t {
