@@ -741,3 +741,236 @@ fn nan_point() -> XPoint {
         pdot: n,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::battery::{Interpolation, OcvTable, RcPair, Thevenin};
+    use crate::model::brakes::Sense;
+    use crate::model::{Battery, Cutoff, CurrentLimit, RoadLoad, StickProfile, Variants};
+    use crate::ode::{Counted, OdeSystem};
+
+    fn thevenin(pairs: usize, interpolation: Interpolation) -> Battery {
+        Battery::Thevenin(Thevenin {
+            ocv: OcvTable::builtin("nmc-13s", interpolation).unwrap(),
+            r0: Some(0.01),
+            rc: [RcPair { resistance: 0.004, capacitance: 7000.0 }, RcPair { resistance: 0.002, capacitance: 300.0 }]
+                [..pairs]
+                .to_vec(),
+            initial_soc: 0.46,
+        })
+    }
+
+    fn model(angles: (f64, f64), variants: Variants, elements: Elements) -> EvModel {
+        let profile = StickProfile::new(&[(0.0, angles.0), (1.0, angles.1)]).unwrap();
+        let mut m =
+            EvModel::with_elements(Params::default(), variants, elements, &profile, 1.0).unwrap();
+        m.set_segment(&profile.segments(1.0)[0]);
+        m
+    }
+
+    /// Every combination the tests below sweep: the elements, the stick, the modes.
+    fn cases() -> Vec<(String, EvModel)> {
+        let consistent = Variants { battery_voltage: BatteryVoltage::Consistent, cutoff: Cutoff::Zero };
+        let seed = Variants::default();
+        let limit = CurrentLimit { traction: Some(5.0), regen: Some(4.0) };
+        let all = |friction, battery| Elements {
+            road_load: Some(RoadLoad { grade: 0.03, ..RoadLoad::default() }),
+            battery,
+            current_limit: limit,
+            brake_friction: friction,
+        };
+        let mut out = Vec::new();
+        let configs = [
+            ("capacitor seed, road, limit", seed, all(BrakeFriction::Saturated, Battery::Capacitor)),
+            ("capacitor consistent, limit", consistent, Elements { current_limit: limit, ..Elements::default() }),
+            ("thevenin 2 RC pchip, all", consistent, all(BrakeFriction::Saturated, thevenin(2, Interpolation::Pchip))),
+            ("thevenin 1 RC linear, all", consistent, all(BrakeFriction::Saturated, thevenin(1, Interpolation::Linear))),
+            ("thevenin 0 RC, stick-slip", consistent, all(BrakeFriction::StickSlip, thevenin(0, Interpolation::Pchip))),
+            ("thevenin 2 RC, stick-slip", consistent, all(BrakeFriction::StickSlip, thevenin(2, Interpolation::Pchip))),
+        ];
+        for (name, v, e) in configs {
+            for angles in [(10.0, 40.0), (45.0, 20.0), (30.0, 30.0), (0.0, 0.0), (-5.0, -45.0)] {
+                for limit_mode in [LimitMode::Linear, LimitMode::Traction, LimitMode::Regen] {
+                    let wheels: &[WheelMode] = if e.brake_friction == BrakeFriction::StickSlip {
+                        &[WheelMode::Sliding(Sense::Forward), WheelMode::Sliding(Sense::Backward), WheelMode::Stuck]
+                    } else {
+                        &[WheelMode::Free]
+                    };
+                    for &wheel in wheels {
+                        let mut m = model(angles, v, e.clone());
+                        m.limit = limit_mode;
+                        m.wheel = if wheel == WheelMode::Stuck && m.dry_torque() == 0.0 {
+                            WheelMode::Free
+                        } else {
+                            wheel
+                        };
+                        m.rebuild_roots();
+                        out.push((format!("{name}, θ {angles:?}, {limit_mode:?}, {:?}", m.wheel), m));
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    fn state(m: &EvModel, p11: f64) -> Vec<f64> {
+        let l = *m.layout();
+        let mut y = vec![0.0; l.len];
+        y[NET_CHARGE] = 37.0;
+        y[MOMENTUM] = p11;
+        for (k, v) in [0.05, -0.02].iter().enumerate().take(l.states - 2) {
+            y[2 + k] = *v;
+        }
+        for (k, v) in y.iter_mut().enumerate().skip(l.states) {
+            *v = 3.0 + k as f64;
+        }
+        y
+    }
+
+    /// ∂f/∂y and ∂g/∂y together against central differences, in every mode of every element,
+    /// inside and outside the bands (momenta 0.01 and −0.005 are inside the brake band, 0.1
+    /// inside the rolling band).
+    #[test]
+    fn jacobians_match_finite_differences() {
+        for (name, m) in cases() {
+            for p11 in [350.0, -80.0, 0.1, 0.01, -0.005] {
+                let mut m = Counted::with_quadratures_as_states(m.clone());
+                let n = m.dim();
+                let y = state(m.inner(), p11);
+                let t = 0.4;
+                let mut f0 = vec![0.0; n];
+                if m.rhs(t, &y, &mut f0).is_err() {
+                    continue; // the converter cannot deliver the power asked in this corner
+                }
+                let mut jac = nalgebra::DMatrix::<f64>::zeros(n, n);
+                m.jacobian(t, &y, &f0, jac.as_view_mut()).unwrap();
+                for col in 0..n {
+                    let h = 1e-5 * y[col].abs().max(1e-3);
+                    let (mut yp, mut ym) = (y.clone(), y.clone());
+                    yp[col] += h;
+                    ym[col] -= h;
+                    let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+                    m.rhs(t, &yp, &mut fp).unwrap();
+                    m.rhs(t, &ym, &mut fm).unwrap();
+                    for row in 0..n {
+                        let fd = (fp[row] - fm[row]) / (2.0 * h);
+                        let an = jac[(row, col)];
+                        let rounding = 4.0 * f64::EPSILON * f0[row].abs().max(1.0) / h;
+                        let scale = an.abs().max(fd.abs());
+                        assert!(
+                            (fd - an).abs() <= 1e-6 * scale + rounding,
+                            "{name}, p {p11}: J[{row},{col}] analytic {an} vs fd {fd}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// ∂f/∂t and ∂g/∂t against Richardson-extrapolated central differences in t.
+    #[test]
+    fn time_derivatives_match_finite_differences() {
+        for (name, m) in cases() {
+            for p11 in [350.0, -80.0, 0.1] {
+                let mut m = Counted::with_quadratures_as_states(m.clone());
+                let n = m.dim();
+                let y = state(m.inner(), p11);
+                for t in [0.1, 0.5, 0.9] {
+                    let mut f0 = vec![0.0; n];
+                    if m.rhs(t, &y, &mut f0).is_err() {
+                        continue;
+                    }
+                    let mut an = vec![0.0; n];
+                    m.time_derivative(t, &y, &f0, &mut an).unwrap();
+                    let h = 1e-3;
+                    let mut central = |h: f64| {
+                        let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
+                        m.rhs(t + h, &y, &mut fp).unwrap();
+                        m.rhs(t - h, &y, &mut fm).unwrap();
+                        (0..n).map(|k| (fp[k] - fm[k]) / (2.0 * h)).collect::<Vec<_>>()
+                    };
+                    let (d1, d2) = (central(h), central(h / 2.0));
+                    for k in 0..n {
+                        let fd = (4.0 * d2[k] - d1[k]) / 3.0;
+                        let rounding = 8.0 * f64::EPSILON * f0[k].abs() / h;
+                        let scale = an[k].abs().max(fd.abs());
+                        assert!(
+                            (fd - an[k]).abs() <= 1e-6 * scale + rounding + 1e-12,
+                            "{name}, p {p11}, t {t}: df[{k}]/dt analytic {} vs fd {fd}",
+                            an[k]
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    /// With the elements on but doing nothing (a road load of zero coefficients), this code
+    /// computes what the case study's code computes, to rounding.
+    #[test]
+    fn trivial_elements_reproduce_the_case_study() {
+        let zero_road = RoadLoad {
+            rolling_coefficient: 0.0,
+            drag_area: 0.0,
+            air_density: 0.0,
+            ..RoadLoad::default()
+        };
+        for v in [
+            Variants::default(),
+            Variants { battery_voltage: BatteryVoltage::Consistent, cutoff: Cutoff::NonPositive },
+        ] {
+            for angles in [(10.0, 40.0), (0.0, 0.0), (-10.0, -30.0)] {
+                let plain = model(angles, v, Elements::default());
+                let trivial = model(angles, v, Elements { road_load: Some(zero_road), ..Elements::default() });
+                let mut a = Counted::with_quadratures_as_states(plain);
+                let mut b = Counted::with_quadratures_as_states(trivial);
+                let y = [37.0, 350.0, 12.0, 40.0, 3.0, 100.0, 10.0, 5.0, 2.0];
+                let (mut fa, mut fb) = ([0.0; 9], [0.0; 10]);
+                a.rhs(0.3, &y, &mut fa).unwrap();
+                let mut yb = y.to_vec();
+                yb.push(0.0);
+                b.rhs(0.3, &yb, &mut fb).unwrap();
+                for k in 0..9 {
+                    assert!((fa[k] - fb[k]).abs() <= 1e-14 * fa[k].abs().max(1.0), "{k}: {} vs {}", fa[k], fb[k]);
+                }
+                assert_eq!(fb[9], 0.0);
+                let (oa, ob) = (a.inner().outputs(0.3, &y), b.inner().outputs(0.3, &yb));
+                for (x, z) in [
+                    (oa.motor_current, ob.motor_current),
+                    (oa.battery_voltage, ob.battery_voltage),
+                    (oa.driving_voltage, ob.driving_voltage),
+                    (oa.brake_torque, ob.brake_torque),
+                    (oa.energy_battery, ob.energy_battery),
+                    (oa.terminal_voltage, ob.terminal_voltage),
+                    (oa.state_of_charge, ob.state_of_charge),
+                ] {
+                    assert!((x - z).abs() <= 1e-12 * x.abs().max(1.0), "{x} vs {z}");
+                }
+            }
+        }
+    }
+
+    /// The converter's power balance at a limit: u_t i_b = u_a i_a, with the armature held at
+    /// the limit and the battery current below the unconstrained one.
+    #[test]
+    fn the_converter_balances_power() {
+        let e = Elements {
+            current_limit: CurrentLimit { traction: Some(5.0), regen: Some(4.0) },
+            battery: thevenin(1, Interpolation::Pchip),
+            ..Elements::default()
+        };
+        let mut m = model((10.0, 40.0), Variants::default(), e);
+        for (mode, p11) in [(LimitMode::Traction, 20.0), (LimitMode::Regen, 4000.0)] {
+            m.limit = mode;
+            let y = state(&m, p11);
+            let pt = m.x_point(0.5, &y).unwrap();
+            let o = m.outputs(0.5, &y);
+            let u_a = m.params.torque_constant * pt.omega_m + m.params.armature_resistance * pt.i_a;
+            assert!((o.terminal_voltage * pt.i_b - u_a * pt.i_a).abs() < 1e-12 * (u_a * pt.i_a).abs());
+            assert_eq!(pt.i_a, if mode == LimitMode::Traction { 5.0 } else { -4.0 });
+            assert_eq!(o.current_limit_state, mode.sign());
+            assert!(pt.i_u.abs() > pt.i_a.abs(), "{mode:?}: the limit binds");
+        }
+    }
+}

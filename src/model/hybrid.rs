@@ -214,7 +214,7 @@ impl EvModel {
     }
 
     /// The root functions the current modes make active.
-    fn rebuild_roots(&mut self) {
+    pub(super) fn rebuild_roots(&mut self) {
         use Direction::{Decreasing, Either, Increasing};
         let push = |roots: &mut Vec<Root>, kind, direction| roots.push(Root { kind, direction });
         let roots = &mut self.roots;

@@ -71,7 +71,7 @@ impl LimitMode {
 /// cannot deliver that much power (P > e² / 4 r_s) or has no voltage.
 pub(crate) fn battery_current(e: f64, r_s: f64, power: f64) -> Option<f64> {
     let disc = e * e - 4.0 * r_s * power;
-    if !(disc >= 0.0) || e <= 0.0 {
+    if disc.is_nan() || disc < 0.0 || e <= 0.0 {
         return None;
     }
     Some(2.0 * power / (e + disc.sqrt()))
