@@ -254,8 +254,8 @@ fn document(figures: &Path) -> String {
          Extrapolated, the voltage would fall linearly to half, {} V, after {:.0} drives, where a\n\
          lead-acid or lithium cell keeps a nearly flat open-circuit voltage over most of its charge and\n\
          then drops at a knee. **Fix:** replace the C element by an open-circuit-voltage table OCV(SOC)\n\
-         (a nonlinear C) with the series resistance, and an RC pair for the transient polarisation. evsim\n\
-         does not offer this as a variant.\n",
+         (a nonlinear C) with the series resistance, and an RC pair for the transient polarisation: the\n\
+         variant `[battery] model = \"thevenin\"`, measured in §2.7.2.\n",
         sig(p.capacitance(), 5),
         sig(per_cycle, 5),
         100.0 * per_cycle / p.capacity_coulombs(),
@@ -287,7 +287,7 @@ fn document(figures: &Path) -> String {
          it slows from {} to {} m/s only because the motor is still geared to the wheels at\n\
          m_min, where its viscous friction b·ω_m² is multiplied by 1/m_min² = {}. **Fix:** add a\n\
          resistive element on the vehicle's 1-junction, F = C_rr·M·g·sgn(v) + ½ρC_dA·v² (with the\n\
-         same sat() treatment of sgn as the brake); not offered as a variant.\n",
+         same sat() treatment of sgn as the brake): the variant `[road_load]`, measured in §2.7.1.\n",
         sig(v40.speed, 4),
         sig(force40, 3),
         sig(road40, 3),
@@ -361,7 +361,8 @@ fn document(figures: &Path) -> String {
          changes with δ (BDF is stable for any stiffness); RK45's grows tenfold per decade of δ, and at\n\
          δ = 10⁻⁵ it runs out of its step budget. **Fix:** keep sat() with a small δ and a stiff solver —\n\
          or model stiction properly: a stick/slip switch (an event at ω_w = 0 with the static-friction\n\
-         test |T_drive| ≤ T_b, and ω_w held at 0 while it sticks), which removes the stiff band.\n",
+         test |T_drive| ≤ T_b, and ω_w held at 0 while it sticks), which removes the stiff band: the\n\
+         variant `brake_friction = \"stick-slip\"`, measured in §2.7.4.\n",
         sig(
             b.band_entry.unwrap_or(f64::NAN) - a.band_entry.unwrap_or(f64::NAN),
             2
@@ -392,7 +393,8 @@ fn document(figures: &Path) -> String {
          and by t = 2.1 s the car already moves at {} m/s with {} A. The charging current during the\n\
          downshift peaks at {} A. A real controller limits both. **Fix:** saturate the current at the\n\
          controller's limit (a modulated source in place of the direct connection), or keep the armature\n\
-         inductance the case study neglects, which at least bounds di/dt; not offered as a variant.\n",
+         inductance the case study neglects, which at least bounds di/dt. The variant `current_limit`,\n\
+         `regen_current_limit` does the first, measured in §2.7.3.\n",
         sig(seed.peak_motor_current.value, 4),
         sig(
             p.torque_constant * seed.peak_motor_current.value / p.ratio_min,
@@ -406,6 +408,8 @@ fn document(figures: &Path) -> String {
         sig(seed.peak_charging_current.value, 4),
     );
 
+    let found = variants_section(&mut d, &full);
+
     let _ = writeln!(
         d,
         "## 3. Verdict\n\n\
@@ -417,7 +421,21 @@ fn document(figures: &Path) -> String {
          other four (capacitor battery, no road load, sat() friction, no current limit) bound how far the\n\
          numbers can be trusted: over a short drive on a full battery the capacitor is harmless, sat() is\n\
          converged at δ = 10⁻³, but the missing road load makes the speeds optimistic and the missing\n\
-         current limit makes the start violent.\n"
+         current limit makes the start violent.\n\n\
+         Those four are variants now (§2.7). The road load changes the story most: the top speed falls by\n\
+         {:.0} % and the energy per kilometre rises {:.1}-fold. The current limit halves the jolt at connection\n\
+         ({} instead of {} m/s²) but cannot make the launch gentle while the CVT map starts at m_min. The\n\
+         OCV battery falls {:.1} times less per coulomb than the capacitor, which matters over many drives,\n\
+         not one. Stick–slip stops the car at a located event, holds it at exactly zero, and removes the\n\
+         stiff band. With all four, `realistic` (§2.8) is the case study's drive as a small vehicle would\n\
+         do it: {} m/s at the top, {} W·h/km.\n",
+        found.road_top_drop,
+        found.road_wh_km_ratio,
+        sig(found.jolt.1, 3),
+        sig(found.jolt.0, 3),
+        found.ocv_ratio,
+        sig(found.realistic_top, 3),
+        sig(found.realistic_wh_km, 3),
     );
 
     // Figures (not part of the text check; written in regenerate mode only).
@@ -479,4 +497,457 @@ fn main() {
     let text = document(&figures);
     std::fs::write(&doc_path, text).expect("write docs/ANALYSIS.md");
     println!("wrote {} and {}", doc_path.display(), figures.display());
+}
+
+/// A scenario from TOML text (the elements are switched on as a user would).
+fn from_toml(name: &str, text: &str) -> Scenario {
+    let mut s = Scenario::from_toml_str(text).unwrap_or_else(|e| panic!("{name}: {e}"));
+    s.name = name.into();
+    s
+}
+
+/// `full-stop` with extra keys.
+fn full_stop_with(name: &str, keys: &str) -> Scenario {
+    from_toml(
+        name,
+        &format!("battery_voltage = \"consistent\"\ncutoff = \"non-positive\"\n{keys}"),
+    )
+}
+
+/// `realistic` with its TOML form changed by `edit`.
+fn realistic_with(name: &str, edit: impl Fn(&str) -> String) -> Scenario {
+    from_toml(name, &edit(&Scenario::realistic().to_toml()))
+}
+
+/// Time spent at a current limit: each interval takes the mode of the sample ending it (an
+/// event row holds the mode before the switch, a boundary row the ending segment's).
+fn time_limited(sim: &Simulation) -> f64 {
+    sim.samples
+        .windows(2)
+        .filter(|w| w[1].out.current_limit_state != 0)
+        .map(|w| w[1].out.t - w[0].out.t)
+        .fold(0.0, |a, b| a + b)
+}
+
+fn peak(sim: &Simulation, f: impl Fn(&Outputs) -> f64) -> f64 {
+    sim.samples.iter().map(|s| f(&s.out)).fold(f64::NEG_INFINITY, f64::max)
+}
+
+fn first_event(sim: &Simulation, kind: EventKind) -> Option<f64> {
+    sim.events.iter().find(|e| e.kind == kind).map(|e| e.t)
+}
+
+fn run_on(scenario: &Scenario, solver: SolverKind, rtol: f64) -> Result<Simulation, String> {
+    let options = SimOptions {
+        solver,
+        rtol,
+        ..SimOptions::default()
+    };
+    simulate(scenario, &options).map_err(|e| e.to_string())
+}
+
+/// What the verdict quotes from §2.7–2.8.
+struct Findings {
+    road_top_drop: f64,
+    road_wh_km_ratio: f64,
+    /// Peak acceleration without and with the 16 A limit.
+    jolt: (f64, f64),
+    ocv_ratio: f64,
+    realistic_top: f64,
+    realistic_wh_km: f64,
+}
+
+/// §2.7 (each fix, before and after) and §2.8 (the `realistic` drive).
+fn variants_section(d: &mut String, full: &Simulation) -> Findings {
+    let p = Params::default();
+    let fe = full.last().unwrap().out;
+    let _ = writeln!(
+        d,
+        "### 2.7 The fixes as variants, before and after\n\n\
+         The four shortcomings of §2.3–2.6 each have a variant now (MODEL.md §8.4–8.7), off by default.\n\
+         Each is measured here against `full-stop` (the fixes of §2.1–2.2) with that variant alone switched\n\
+         on, from CVODE runs at rtol {RTOL:e}; `realistic` (§2.8) has all four.\n"
+    );
+
+    // ---- Road load.
+    let road = run(&full_stop_with("road load", "[road_load]\n"));
+    let re = road.last().unwrap().out;
+    let row = |name: &str, a: String, b: String| format!("| {name} | {a} | {b} |\n");
+    let mut t = String::from("| | `full-stop` | + `[road_load]` |\n|---|---|---|\n");
+    for (name, tt) in [("speed at 12 s [m/s]", 12.0), ("speed at 40 s [m/s]", 40.0)] {
+        t += &row(name, sig(at(full, tt, false).speed, 4), sig(at(&road, tt, false).speed, 4));
+    }
+    t += &row(
+        "top speed [m/s]",
+        format!("{} at {} s", sig(full.top_speed.value, 4), sig(full.top_speed.t, 3)),
+        format!("{} at {} s", sig(road.top_speed.value, 4), sig(road.top_speed.t, 3)),
+    );
+    t += &row(
+        "driving force at the wheels at 40 s [N]",
+        sig(at(full, 40.0, false).wheel_torque / p.tire_radius, 3),
+        sig(at(&road, 40.0, false).wheel_torque / p.tire_radius, 3),
+    );
+    t += &row(
+        "road-load force at 40 s [N]",
+        "0".into(),
+        sig(at(&road, 40.0, false).road_load_force, 3),
+    );
+    t += &row(
+        "speed 50 s → 52 s (coast) [m/s]",
+        format!("{} → {}", sig(at(full, 50.0, true).speed, 3), sig(at(full, 52.0, false).speed, 3)),
+        format!("{} → {}", sig(at(&road, 50.0, true).speed, 3), sig(at(&road, 52.0, false).speed, 3)),
+    );
+    t += &row("distance [m]", sig(fe.distance, 5), sig(re.distance, 5));
+    t += &row("net charge drawn [C]", sig(fe.net_charge_drawn, 5), sig(re.net_charge_drawn, 5));
+    t += &row("battery energy [J]", sig(fe.energy_battery, 5), sig(re.energy_battery, 5));
+    t += &row("road-load work [J]", "0".into(), sig(re.energy_road, 5));
+    t += &row(
+        "battery energy per km [W·h/km]",
+        sig(fe.energy_battery / 3.6 / fe.distance, 4),
+        sig(re.energy_battery / 3.6 / re.distance, 4),
+    );
+    let _ = writeln!(
+        d,
+        "#### 2.7.1 Road load (§2.4)\n\n\
+         C_rr = 0.015, C_dA = 0.6 m², ρ = 1.2 kg/m³, level road (the `[road_load]` defaults).\n\n{t}\n\
+         With the road resisting {} N at the end of the cruise, where the case study's car needs only the\n\
+         {} N its wheels deliver, the car gains little speed at full ratio: the cruise ends at {} m/s instead\n\
+         of {}, the top speed falls by {:.0} %, and the road takes {:.0} % of the battery's energy. Energy\n\
+         per kilometre rises from {} to {} W·h/km.\n",
+        sig(at(&road, 40.0, false).road_load_force, 3),
+        sig(at(full, 40.0, false).wheel_torque / p.tire_radius, 3),
+        sig(at(&road, 40.0, false).speed, 4),
+        sig(at(full, 40.0, false).speed, 4),
+        100.0 * (1.0 - road.top_speed.value / full.top_speed.value),
+        100.0 * re.energy_road / re.energy_battery,
+        sig(fe.energy_battery / 3.6 / fe.distance, 3),
+        sig(re.energy_battery / 3.6 / re.distance, 3),
+    );
+
+    // ---- The OCV battery.
+    let battery = "[battery]\nmodel = \"thevenin\"\nr0 = 0.0029\nrc = [[0.0043, 7000.0]]\n";
+    let thev = run(&full_stop_with("thevenin", battery));
+    let thev16 = run(&Scenario {
+        cycles: 16,
+        ..full_stop_with("thevenin 16", battery)
+    });
+    let cap16 = run(&Scenario {
+        cycles: 16,
+        ..Scenario::full_stop()
+    });
+    let (te, t16, c16) = (thev.last().unwrap().out, thev16.last().unwrap().out, cap16.last().unwrap().out);
+    let t0 = at(&thev, 0.0, true);
+    let sag = |sim: &Simulation| {
+        sim.samples
+            .iter()
+            .map(|s| (s.out.terminal_voltage, s.out.t))
+            .fold((f64::INFINITY, 0.0), |a, b| if b.0 < a.0 { b } else { a })
+    };
+    let (cap_min, thev_min) = (sag(full), sag(&thev));
+    let mut t = String::from("| | capacitor (`full-stop`) | Thevenin, 13s NMC |\n|---|---|---|\n");
+    t += &row("open-circuit voltage at the start [V]", sig(p.nominal_voltage, 4), sig(t0.open_circuit_voltage, 4));
+    t += &row(
+        "lowest terminal voltage [V]",
+        format!("{} at {} s", sig(cap_min.0, 5), sig(cap_min.1, 3)),
+        format!("{} at {} s", sig(thev_min.0, 5), sig(thev_min.1, 3)),
+    );
+    t += &row("net charge, one drive [C]", sig(fe.net_charge_drawn, 5), sig(te.net_charge_drawn, 5));
+    t += &row(
+        "open-circuit voltage drop, one drive [V]",
+        sig(p.nominal_voltage - fe.open_circuit_voltage, 3),
+        sig(t0.open_circuit_voltage - te.open_circuit_voltage, 3),
+    );
+    t += &row(
+        "open-circuit voltage drop, 16 drives [V]",
+        sig(p.nominal_voltage - c16.open_circuit_voltage, 3),
+        sig(t0.open_circuit_voltage - t16.open_circuit_voltage, 3),
+    );
+    t += &row(
+        "state of charge after 16 drives [%]",
+        format!("{:.3}", 100.0 * c16.state_of_charge),
+        format!("{:.3}", 100.0 * t16.state_of_charge),
+    );
+    t += &row(
+        "energy lost in R0 and the RC pair, one drive [J]",
+        "—".into(),
+        format!("{} + {}", sig(te.energy_r0, 3), sig(te.energy_rc, 3)),
+    );
+    t += &row(
+        "largest RC voltage [V]",
+        "—".into(),
+        sig(peak(&thev, |o| o.rc_voltage[0].abs()), 3),
+    );
+    let slope = |s: f64| {
+        evsim::model::OcvTable::builtin("nmc-13s", evsim::model::Interpolation::Pchip)
+            .unwrap()
+            .eval(s)
+            .unwrap()
+            .1
+    };
+    let _ = writeln!(
+        d,
+        "#### 2.7.2 The open-circuit-voltage battery (§2.3)\n\n\
+         A Thevenin circuit: the built-in OCV table of a 13s NMC pack (13 LG M50 cells in series, 180 A·h;\n\
+         MODEL.md §8.5) at 45 % SOC, where it reads {} V, R0 = 2.9 mΩ and one RC pair of 4.3 mΩ, 7000 F.\n\n{t}\n\
+         Near 45 % SOC the table's slope is {} V per unit of SOC against the capacitor's {} V, so the\n\
+         open-circuit voltage falls {:.1} times less per coulomb; sixteen drives lower it by {} V instead of {} V.\n\
+         Under load the terminal voltage sags by R0 i + V_1, at most {} V here: the pack's resistance is\n\
+         small next to the armature's 1.5 Ω, so over a short drive the battery model changes the motion\n\
+         little (distance {} m against {} m) — its effect is on long drives and on the voltage a controller sees.\n",
+        sig(t0.open_circuit_voltage, 4),
+        sig(slope(0.45), 3),
+        sig(p.nominal_voltage, 3),
+        p.nominal_voltage / slope(0.45),
+        sig(t0.open_circuit_voltage - t16.open_circuit_voltage, 3),
+        sig(p.nominal_voltage - c16.open_circuit_voltage, 3),
+        sig(peak(&thev, |o| o.open_circuit_voltage - o.terminal_voltage), 2),
+        sig(te.distance, 5),
+        sig(fe.distance, 5),
+    );
+
+    // ---- The current limit.
+    let limited = run(&full_stop_with("limit", "current_limit = 16.0\nregen_current_limit = 16.0\n"));
+    let realistic = run(&Scenario::realistic());
+    let low = realistic_with("realistic 1.8 A", |t| {
+        t.replace("current_limit = 16.0", "current_limit = 1.8")
+            .replace("regen_current_limit = 1.8", "regen_current_limit = 16.0")
+    });
+    let low = run(&low);
+    let sims = [full, &limited, &realistic, &low];
+    let mut t = String::from(
+        "| | `full-stop` | + 16 A limits | `realistic` (16 A) | `realistic` with 1.8 A |\n|---|---|---|---|---|\n",
+    );
+    let line = |name: &str, f: &dyn Fn(&Simulation) -> String| {
+        format!("| {name} | {} |\n", sims.iter().map(|s| f(s)).collect::<Vec<_>>().join(" | "))
+    };
+    t += &line("peak motor current [A]", &|s| sig(s.peak_motor_current.value, 4));
+    t += &line("peak charging current [A]", &|s| sig(s.peak_charging_current.value, 4));
+    t += &line("peak acceleration [m/s²]", &|s| sig(peak(s, |o| o.acceleration), 3));
+    t += &line("speed at 2.1 s [m/s]", &|s| {
+        let o = s.samples.iter().find(|x| x.kind == SampleKind::Grid && (x.out.t - 2.1).abs() < 1e-9);
+        sig(o.unwrap().out.speed, 3)
+    });
+    t += &line("top speed [m/s]", &|s| sig(s.top_speed.value, 4));
+    t += &line("distance [m]", &|s| sig(s.last().unwrap().out.distance, 5));
+    t += &line("charge regenerated [C]", &|s| sig(s.last().unwrap().out.charge_regenerated, 4));
+    t += &line("time at a limit [s]", &|s| sig(time_limited(s), 3));
+    t += &line("energy through the limiting controller [J]", &|s| sig(s.last().unwrap().out.energy_controller, 4));
+    let a16 = p.torque_constant * 16.0 / (p.ratio_min * p.tire_radius * p.mass);
+    let roll_current = 0.015 * p.mass * 9.81 * p.tire_radius * p.ratio_max / p.torque_constant;
+    let _ = writeln!(
+        d,
+        "#### 2.7.3 The current limit (§2.6)\n\n\
+         The armature current held at ±16 A, half the stall current: at V_n / 2R_bA the motor gives its\n\
+         largest power, V_n² / 4R_bA = {} W, so a controller rated there never limits the motor's power, only\n\
+         its torque at low speed.\n\n{t}\n\
+         The limit halves the jolt at connection — {} m/s² for the first {:.1} ms instead of {} m/s² — and clips\n\
+         the regenerative peak. It cannot make the launch gentle: with m_min = 0.1 and α = 10 N·m/A every\n\
+         ampere gives 100 N·m at the wheels, {} m/s² on the 200 kg car, so a plausible launch (about\n\
+         3 m/s²) needs about 1.8 A. With road load that is fatal: at m_max the rolling resistance alone\n\
+         takes {} A, and the car with a 1.8 A limit tops out at {} m/s. The 16 A limit of `realistic` keeps\n\
+         the drive; what the current limit cannot fix is the CVT map, which puts m_min at the launch.\n",
+        sig(p.nominal_voltage * p.nominal_voltage / (4.0 * p.resistance()), 3),
+        sig(a16, 3),
+        1e3 * first_event(&limited, EventKind::CurrentLimitExit).map_or(f64::NAN, |t| t - 2.0),
+        sig(peak(full, |o| o.acceleration), 3),
+        sig(p.torque_constant / (p.ratio_min * p.tire_radius * p.mass), 3),
+        sig(roll_current, 2),
+        sig(low.top_speed.value, 3),
+    );
+
+    // ---- Stick–slip, with the δ sweep and the cost of each backend.
+    let deltas = [1e-1, 1e-2, 1e-3, 1e-4, 1e-5];
+    let stick_sc = full_stop_with("stick-slip", "brake_friction = \"stick-slip\"\n");
+    let mut t = String::from(
+        "| solver | brake law | stop [s] | distance [m] | speed at 62 s [m/s] | steps | RHS evals |\n|---|---|---|---|---|---|---|\n",
+    );
+    let mut stick_stop = f64::NAN;
+    let mut converged = Vec::new();
+    // RHS evaluations at δ = 10⁻³ and with stick–slip, per backend.
+    let mut cost: Vec<(SolverKind, u64, u64)> = Vec::new();
+    for solver in SolverKind::available_kinds() {
+        cost.push((solver, 0, 0));
+        let mut cases: Vec<(String, Scenario)> = deltas
+            .iter()
+            .map(|&delta| {
+                (
+                    format!("sat, δ = {delta:.0e}"),
+                    full_stop_with("sat", &format!("[parameters]\ndelta = {delta}\n")),
+                )
+            })
+            .collect();
+        cases.push(("stick-slip".into(), stick_sc.clone()));
+        for (label, sc) in cases {
+            match run_on(&sc, solver, 1e-8) {
+                Err(e) => t += &format!("| {solver} | {label} | failed: {} | | | | |\n", e.replace('|', "/")),
+                Ok(sim) => {
+                    let stop = first_event(&sim, EventKind::WheelStuck)
+                        .or(first_event(&sim, EventKind::BandEntry))
+                        .unwrap_or(f64::NAN);
+                    let o = sim.last().unwrap().out;
+                    if label == "stick-slip" && solver == SolverKind::Cvode {
+                        stick_stop = stop;
+                    }
+                    if solver == SolverKind::Cvode {
+                        converged.push((label.clone(), stop, o.distance));
+                    }
+                    let c = cost.last_mut().expect("this backend's entry");
+                    if label == "stick-slip" {
+                        c.2 = sim.stats.rhs_evals;
+                    } else if label == "sat, δ = 1e-3" {
+                        c.1 = sim.stats.rhs_evals;
+                    }
+                    t += &format!(
+                        "| {solver} | {label} | {} | {} | {} | {} | {} |\n",
+                        sig(stop, 9),
+                        sig(o.distance, 8),
+                        if o.speed == 0.0 { "0".to_string() } else { format!("{:.1e}", o.speed) },
+                        sim.stats.steps,
+                        sim.stats.rhs_evals
+                    );
+                }
+            }
+        }
+    }
+    let band_time = p.mass * p.tire_radius * p.tire_radius / p.brake_torque;
+    let costs: Vec<String> = cost
+        .iter()
+        .map(|(solver, sat, stick)| {
+            format!("{solver} {} → {} RHS evaluations", sat, stick)
+        })
+        .collect();
+    let gap = |label: &str| converged.iter().find(|c| c.0 == label).map_or(f64::NAN, |c| stick_stop - c.1);
+    let _ = writeln!(
+        d,
+        "#### 2.7.4 Stick–slip brakes (§2.5)\n\n\
+         `full-stop` at rtol 1e-8 with the saturated law over δ, and with `brake_friction = \"stick-slip\"`\n\
+         (\"stop\" is the band entry for sat(), the `wheel-stuck` event for stick–slip):\n\n{t}\n\
+         The saturated law converges to stick–slip as δ → 0: its band entry precedes the stop by the time the\n\
+         wheel needs to slow from δ to 0 at T_b/(M r_t²), δ M r_t²/T_b = {} s at δ = 10⁻³ (measured: {} s), and\n\
+         the distance differs by what the wheel covers inside the band, O(δ²). Stick–slip reaches the limit\n\
+         itself: the wheel sticks at a located event, p11 is held at exactly 0 — no creep, no 1e-46 m/s tail —\n\
+         and the stiff band is gone, so RK45 costs what it costs elsewhere in the drive instead of growing\n\
+         tenfold per decade of δ. From δ = 10⁻³ to stick–slip: {}. CVODE and Rodas are stable in the\n\
+         band anyway; they save only the steps the band's events and its stiffness cost.\n",
+        sig(band_time * 1e-3, 3),
+        sig(gap("sat, δ = 1e-3"), 3),
+        costs.join(", "),
+    );
+
+    // ---- The realistic drive.
+    let phases = [
+        ("rest, battery cut off", 0.0, 2.0),
+        ("upshift, accelerate", 2.0, 12.0),
+        ("cruise at full ratio", 12.0, 40.0),
+        ("downshift: regenerative braking", 40.0, 50.0),
+        ("coast, battery cut off", 50.0, 52.0),
+        ("brakes applied", 52.0, 54.0),
+        ("brakes held", 54.0, 60.0),
+        ("brakes released", 60.0, 62.0),
+    ];
+    let mut t = String::from(
+        "| phase | t [s] | speed [m/s] start → end | motor current [A] min … max | wheel torque [N·m] min … max | charge drawn [C] | regenerated [C] | battery energy [J] | road work [J] | distance [m] |\n|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let r = &realistic;
+    for (name, t0, t1) in phases {
+        let (a, b) = (at(r, t0, true), at(r, t1, false));
+        t += &format!(
+            "| {name} | {t0}–{t1} | {} → {} | {} … {} | {} … {} | {} | {} | {} | {} | {} |\n",
+            sig(a.speed, 4),
+            sig(b.speed, 4),
+            sig(min_by(r, t0, t1, |o| o.motor_current), 3),
+            sig(max_by(r, t0, t1, |o| o.motor_current), 3),
+            sig(min_by(r, t0, t1, |o| o.wheel_torque), 3),
+            sig(max_by(r, t0, t1, |o| o.wheel_torque), 3),
+            sig(b.charge_drawn - a.charge_drawn, 4),
+            sig(b.charge_regenerated - a.charge_regenerated, 4),
+            sig(b.energy_battery - a.energy_battery, 5),
+            sig(b.energy_road - a.energy_road, 4),
+            sig(b.distance - a.distance, 4),
+        );
+    }
+    let e = r.last().unwrap().out;
+    let stuck = first_event(r, EventKind::WheelStuck).unwrap_or(f64::NAN);
+    // The limited spans after the launch: (entry, exit, side).
+    let limit_events: Vec<_> = r
+        .events
+        .iter()
+        .filter(|x| matches!(x.kind, EventKind::CurrentLimitEntry | EventKind::CurrentLimitExit))
+        .collect();
+    let spans: Vec<(f64, f64)> = limit_events
+        .windows(2)
+        .filter(|w| w[0].kind == EventKind::CurrentLimitEntry)
+        .map(|w| (w[0].t, w[1].t))
+        .collect();
+    let (traction_span, regen_span) = (spans[0], spans[1]);
+    // The other backends against CVODE on the rows every run shares.
+    let mut agree = Vec::new();
+    for solver in SolverKind::available_kinds().into_iter().filter(|&k| k != SolverKind::Cvode) {
+        let other = run_on(&Scenario::realistic(), solver, RTOL).expect("realistic");
+        let worst = [
+            |o: &Outputs| o.speed,
+            |o: &Outputs| o.distance,
+            |o: &Outputs| o.net_charge_drawn,
+            |o: &Outputs| o.energy_battery,
+        ]
+        .iter()
+        .map(|f| {
+            let scale = r.shared_rows().map(|s| f(&s.out).abs()).fold(0.0, f64::max);
+            r.shared_rows()
+                .zip(other.shared_rows())
+                .map(|(a, b)| (f(&a.out) - f(&b.out)).abs() / scale)
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max);
+        agree.push(format!("{solver} {worst:.1e}"));
+    }
+    let _ = writeln!(
+        d,
+        "### 2.8 The `realistic` drive, phase by phase\n\n\
+         `realistic` is the seed drive with both fixes of §2.1–2.2 and all four variants at the values above\n\
+         (MODEL.md §10.1 gives their sources): road load, the 13s NMC Thevenin battery at 45 % SOC, ±16 A\n\
+         limits, stick–slip brakes.\n\n{t}\n\
+         The launch is limited for {:.1} ms. The current reaches the limit again at {} s, in the upshift,\n\
+         and stays there through the cruise until {} s: the car is power-limited and tops out at {} m/s,\n\
+         where the case study's reached 10.5 m/s. The downshift's regeneration is held at −16 A from {}\n\
+         to {} s. With the battery cut off at 50 s the rolling resistance stops the\n\
+         car at t = {} s, before the brakes are applied: it sticks (a located `wheel-stuck` event) and stays\n\
+         at exactly 0 m/s. Over the drive it covers {} m on {} C ({} W·h, {} W·h/km); the state of charge\n\
+         falls from 45 % to {:.3} %.\n\n\
+         The books close: the battery's ∫ OCV i dt = {} J equals the kinetic energy plus the losses in the\n\
+         armature {} J, R0 {} J, the RC pair {} J (and {} J stored in it), the axles' friction {} J, the brakes\n\
+         {} J and the road {} J, to {:.1e} relative. On the rows every run shares, the other backends agree\n\
+         with CVODE to within a fraction of each quantity's largest value (speed, distance, net charge,\n\
+         battery energy; same tolerance): {}.\n",
+        1e3 * first_event(r, EventKind::CurrentLimitExit).map_or(f64::NAN, |t| t - 2.0),
+        sig(traction_span.0, 4),
+        sig(traction_span.1, 4),
+        sig(r.top_speed.value, 4),
+        sig(regen_span.0, 4),
+        sig(regen_span.1, 4),
+        sig(stuck, 6),
+        sig(e.distance, 5),
+        sig(e.net_charge_drawn, 5),
+        sig(e.energy_battery / 3600.0, 3),
+        sig(e.energy_battery / 3.6 / e.distance, 3),
+        100.0 * e.state_of_charge,
+        sig(e.energy_battery, 6),
+        sig(e.energy_resistance, 5),
+        sig(e.energy_r0, 3),
+        sig(e.energy_rc, 3),
+        sig(e.energy_rc_stored, 3),
+        sig(e.energy_friction, 4),
+        sig(e.energy_brake, 3),
+        sig(e.energy_road, 5),
+        ((e.energy_battery - e.energy_accounted()) / e.energy_battery).abs(),
+        agree.join(", "),
+    );
+    Findings {
+        road_top_drop: 100.0 * (1.0 - road.top_speed.value / full.top_speed.value),
+        road_wh_km_ratio: (re.energy_battery / re.distance) / (fe.energy_battery / fe.distance),
+        jolt: (peak(full, |o| o.acceleration), peak(&limited, |o| o.acceleration)),
+        ocv_ratio: p.nominal_voltage / slope(0.45),
+        realistic_top: r.top_speed.value,
+        realistic_wh_km: e.energy_battery / 3.6 / e.distance,
+    }
 }

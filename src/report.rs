@@ -43,12 +43,61 @@ const COLUMNS: [Column; 25] = [
     ("energy_battery [J]", |o| o.energy_battery),
 ];
 
+/// The columns of the elements (MODEL.md §9.1), appended after `row` when the element is on.
+const ROAD_LOAD_COLUMNS: [Column; 2] = [
+    ("road_load_force [N]", |o| o.road_load_force),
+    ("energy_road [J]", |o| o.energy_road),
+];
+const THEVENIN_COLUMNS: [Column; 6] = [
+    ("state_of_charge [-]", |o| o.state_of_charge),
+    ("open_circuit_voltage [V]", |o| o.open_circuit_voltage),
+    ("terminal_voltage [V]", |o| o.terminal_voltage),
+    ("energy_r0 [J]", |o| o.energy_r0),
+    ("energy_rc [J]", |o| o.energy_rc),
+    ("energy_rc_stored [J]", |o| o.energy_rc_stored),
+];
+const RC_COLUMNS: [Column; 2] = [
+    ("rc_voltage_1 [V]", |o| o.rc_voltage[0]),
+    ("rc_voltage_2 [V]", |o| o.rc_voltage[1]),
+];
+const LIMIT_COLUMNS: [Column; 3] = [
+    ("current_limit_state [-]", |o| f64::from(o.current_limit_state)),
+    ("converter_ratio [-]", |o| o.converter_ratio),
+    ("energy_controller [J]", |o| o.energy_controller),
+];
+const STICK_SLIP_COLUMNS: [Column; 1] = [("wheel_stuck [bool]", |o| {
+    if o.wheel_stuck { 1.0 } else { 0.0 }
+})];
+
+/// The element columns of a run: those of the elements that were on.
+fn element_columns(sim: &Simulation) -> Vec<Column> {
+    let on = sim.elements;
+    let mut cols = Vec::new();
+    if on.road_load {
+        cols.extend(ROAD_LOAD_COLUMNS);
+    }
+    if let Some(pairs) = on.thevenin {
+        cols.extend(THEVENIN_COLUMNS);
+        cols.extend(RC_COLUMNS.iter().take(pairs));
+    }
+    if on.current_limit {
+        cols.extend(LIMIT_COLUMNS);
+    }
+    if on.stick_slip {
+        cols.extend(STICK_SLIP_COLUMNS);
+    }
+    cols
+}
+
 /// Write the trajectory as CSV: one row per sample, every output, a header with units, and
-/// two last columns saying whether the battery is charging and what the row is.
+/// two last columns saying whether the battery is charging and what the row is; then the
+/// columns of the elements that are on, if any.
 pub fn write_csv<W: Write>(sim: &Simulation, out: W) -> csv::Result<()> {
     let mut w = csv::Writer::from_writer(out);
+    let extra = element_columns(sim);
     let mut header: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
     header.extend(["charging [bool]", "row"]);
+    header.extend(extra.iter().map(|c| c.0));
     w.write_record(&header)?;
     let mut row: Vec<String> = Vec::with_capacity(header.len());
     for s in &sim.samples {
@@ -69,6 +118,7 @@ pub fn write_csv<W: Write>(sim: &Simulation, out: W) -> csv::Result<()> {
             }
             .into(),
         );
+        row.extend(extra.iter().map(|(_, get)| format!("{}", get(&s.out))));
         w.write_record(&row)?;
     }
     w.flush()?;
@@ -281,6 +331,28 @@ pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
             count(sim, EventKind::BandExit)
         ),
     );
+    let element_events = [
+        EventKind::RollingBandEntry,
+        EventKind::RollingBandExit,
+        EventKind::CurrentLimitEntry,
+        EventKind::CurrentLimitExit,
+        EventKind::WheelStuck,
+        EventKind::WheelReversed,
+        EventKind::WheelReleased,
+    ];
+    let counts: Vec<String> = element_events
+        .iter()
+        .filter(|k| count(sim, **k) > 0)
+        .map(|k| format!("{} {k}", count(sim, *k)))
+        .collect();
+    if !scenario.elements.all_off() {
+        row(&mut s, "elements", scenario.elements.describe());
+        row(
+            &mut s,
+            "element events",
+            if counts.is_empty() { "none".into() } else { counts.join(", ") },
+        );
+    }
     let st = &sim.stats;
     row(
         &mut s,
@@ -303,20 +375,36 @@ pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
 /// The event log as a table (`evsim events`).
 pub fn event_table(sim: &Simulation) -> String {
     let mut s = String::new();
+    // The elements' kinds are longer than the base model's 14 characters.
+    let w = sim
+        .events
+        .iter()
+        .map(|e| e.kind.to_string().len())
+        .fold(14, usize::max);
     let _ = writeln!(
         s,
-        "{:<14} {:>20} {:>14} {:>12} {:>6}",
+        "{:<w$} {:>20} {:>14} {:>12} {:>6}",
         "kind", "t [s]", "speed [m/s]", "stick [deg]", "edge"
     );
     for e in &sim.events {
-        let edge = match e.edge {
-            Some(crate::model::BandEdge::Upper) => "+delta",
-            Some(crate::model::BandEdge::Lower) => "-delta",
-            None => "",
+        let upper = e.edge.map(|b| b == crate::model::BandEdge::Upper);
+        let edge = match (e.kind, upper) {
+            (_, None) => "",
+            (EventKind::CurrentLimitEntry | EventKind::CurrentLimitExit, Some(up)) => {
+                if up { "+limit" } else { "-limit" }
+            }
+            (EventKind::WheelReversed | EventKind::WheelReleased, Some(up)) => {
+                if up { "fwd" } else { "back" }
+            }
+            (EventKind::RollingBandEntry | EventKind::RollingBandExit, Some(up)) => {
+                if up { "+dv" } else { "-dv" }
+            }
+            (_, Some(true)) => "+delta",
+            (_, Some(false)) => "-delta",
         };
         let _ = writeln!(
             s,
-            "{:<14} {:>20.12} {:>14.6e} {:>12.4} {:>6}",
+            "{:<w$} {:>20.12} {:>14.6e} {:>12.4} {:>6}",
             e.kind.to_string(),
             e.t,
             e.speed,

@@ -714,6 +714,7 @@ impl EvModel {
             },
             energy_controller: book(l.e_controller),
             wheel_stuck: self.wheel == WheelMode::Stuck,
+            acceleration: pt.pdot * self.inv.mass,
         }
     }
 }

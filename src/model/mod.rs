@@ -198,6 +198,8 @@ pub struct Outputs {
     pub energy_controller: f64,
     /// The wheel is stuck (stick–slip brakes).
     pub wheel_stuck: bool,
+    /// Vehicle acceleration dv/dt = (dp11/dt) / M, m/s².
+    pub acceleration: f64,
 }
 
 impl Outputs {
@@ -525,6 +527,11 @@ impl EvModel {
             open_circuit_voltage: q_batt / self.cb,
             terminal_voltage: pt.e1 - p.battery_resistance * f1,
             converter_ratio: 1.0,
+            acceleration: {
+                let mut dy = [0.0; 2];
+                self.fill_states(&pt, &mut dy);
+                dy[MOMENTUM] * self.inv.mass
+            },
             ..Outputs::default()
         }
     }
