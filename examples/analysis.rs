@@ -13,7 +13,7 @@ use std::fmt::Write as _;
 use std::path::Path;
 
 use evsim::model::{BatteryVoltage, Cutoff, Outputs, Params, Variants};
-use evsim::scenario::Scenario;
+use evsim::scenario::{Scenario, ScenarioSpec};
 use evsim::sim::{EventKind, SampleKind, SimOptions, Simulation, SolverKind, simulate};
 use evsim::study::delta_study;
 
@@ -75,14 +75,14 @@ fn sig(x: f64, digits: usize) -> String {
 fn document(figures: &Path) -> String {
     let seed_sc = Scenario::seed();
     let full_sc = Scenario::full_stop();
-    let consistent_sc = Scenario {
+    let consistent_sc = Scenario::new(ScenarioSpec {
         name: "consistent".into(),
         variants: Variants {
             battery_voltage: BatteryVoltage::Consistent,
             cutoff: Cutoff::Zero,
         },
-        ..Scenario::seed()
-    };
+        ..ScenarioSpec::seed()
+    }).unwrap();
     let seed = run(&seed_sc);
     let full = run(&full_sc);
     let consistent = run(&consistent_sc);
@@ -238,10 +238,10 @@ fn document(figures: &Path) -> String {
     );
 
     // (c) the linear capacitor.
-    let cycles16 = run(&Scenario {
+    let cycles16 = run(&Scenario::new(ScenarioSpec {
         cycles: 16,
-        ..Scenario::full_stop()
-    });
+        ..Scenario::full_stop().into_spec()
+    }).unwrap());
     let c16 = cycles16.last().unwrap().out;
     let per_cycle = fe.net_charge_drawn;
     let _ = writeln!(
@@ -501,9 +501,9 @@ fn main() {
 
 /// A scenario from TOML text (the elements are switched on as a user would).
 fn from_toml(name: &str, text: &str) -> Scenario {
-    let mut s = Scenario::from_toml_str(text).unwrap_or_else(|e| panic!("{name}: {e}"));
-    s.name = name.into();
-    s
+    Scenario::from_toml_str(text)
+        .and_then(|s| s.with(|s| s.name = name.into()))
+        .unwrap_or_else(|e| panic!("{name}: {e}"))
 }
 
 /// `full-stop` with extra keys.
@@ -627,14 +627,9 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     // ---- The OCV battery.
     let battery = "[battery]\nmodel = \"thevenin\"\nr0 = 0.0029\nrc = [[0.0043, 7000.0]]\n";
     let thev = run(&full_stop_with("thevenin", battery));
-    let thev16 = run(&Scenario {
-        cycles: 16,
-        ..full_stop_with("thevenin 16", battery)
-    });
-    let cap16 = run(&Scenario {
-        cycles: 16,
-        ..Scenario::full_stop()
-    });
+    let sixteen = |s: Scenario| s.with(|s| s.cycles = 16).expect("16 cycles");
+    let thev16 = run(&sixteen(full_stop_with("thevenin 16", battery)));
+    let cap16 = run(&sixteen(Scenario::full_stop()));
     let (te, t16, c16) = (thev.last().unwrap().out, thev16.last().unwrap().out, cap16.last().unwrap().out);
     let t0 = at(&thev, 0.0, true);
     let sag = |sim: &Simulation| {

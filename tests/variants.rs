@@ -61,13 +61,13 @@ fn drive_from(
     set: impl Fn(&mut [f64]),
     extra: &mut [&mut dyn Observer<EvModel>],
 ) -> Driven {
-    let profile = scenario.drive_profile().unwrap();
-    let (t0, t_end) = scenario.horizon().unwrap();
+    let profile = scenario.drive_profile();
+    let (t0, t_end) = scenario.horizon();
     let model = EvModel::with_elements(
         scenario.params.clone(),
         scenario.variants,
         scenario.elements.clone(),
-        &profile,
+        profile,
         t_end,
     )
     .unwrap();
@@ -522,14 +522,13 @@ fn saturated_friction_converges_to_stick_slip() {
 // Every element on.
 
 fn everything() -> Vec<Scenario> {
-    let mut two_rc = toml(
-        "battery_voltage = \"consistent\"\ncutoff = \"non-positive\"\n\
+    let two_rc = toml(
+        "name = \"two RC, grade, saturated\"\nbattery_voltage = \"consistent\"\ncutoff = \"non-positive\"\n\
          current_limit = 14.0\nregen_current_limit = 6.0\n\
          [road_load]\ngrade = 0.02\n\
          [battery]\nmodel = \"thevenin\"\ninterpolation = \"linear\"\nr0 = 0.004\n\
          rc = [[0.003, 9000.0], [0.002, 400.0]]\ninitial_soc = 0.6\n",
     );
-    two_rc.name = "two RC, grade, saturated".into();
     vec![Scenario::realistic(), two_rc]
 }
 

@@ -30,6 +30,15 @@ pub enum Interpolation {
     Pchip,
 }
 
+impl std::fmt::Display for Interpolation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Interpolation::Linear => "linear",
+            Interpolation::Pchip => "pchip",
+        })
+    }
+}
+
 /// The built-in OCV tables: name, the CSV file in `data/ocv/`.
 const BUILTIN_OCV: [(&str, &str); 1] = [("nmc-13s", include_str!("../../data/ocv/nmc-13s.csv"))];
 

@@ -60,7 +60,10 @@ pub use hybrid::{BandEdge, EventKind, RootKind};
 pub use layout::{Layout, MAX_ENTRIES, StateVec};
 pub use limits::{CurrentLimit, LimitMode};
 pub use params::{BatteryVoltage, Cutoff, Params, Variants};
-pub use profile::{Boundary, MAX_ANGLE, Segment, StickProfile, StickSign};
+pub use profile::{
+    Boundary, MAX_ANGLE, MAX_BREAKPOINTS, MAX_CYCLES, MAX_TIME, Segment, StickProfile, StickSign,
+    TIME_TOLERANCE,
+};
 pub use road_load::RoadLoad;
 
 use nalgebra::DMatrixViewMut;

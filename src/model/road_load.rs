@@ -45,6 +45,18 @@ impl Default for RoadLoad {
 }
 
 impl RoadLoad {
+    /// The coefficients with their scenario-file keys, in the file's order.
+    pub fn named_values(&self) -> [(&'static str, f64); 6] {
+        [
+            ("rolling_coefficient", self.rolling_coefficient),
+            ("drag_area", self.drag_area),
+            ("air_density", self.air_density),
+            ("grade", self.grade),
+            ("rolling_delta", self.rolling_delta),
+            ("gravity", self.gravity),
+        ]
+    }
+
     /// Every coefficient finite; C_rr, C_dA and ρ ≥ 0; |grade| < π/2; δ_v and g > 0.
     pub fn validate(&self) -> Result<()> {
         let fields = [

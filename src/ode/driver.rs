@@ -8,6 +8,7 @@
 //! a crossing the observers see the step up to it, the system handles it, and the backend
 //! restarts there if the system asks.
 
+use super::budget::Budget;
 use super::counting::Counted;
 use super::events::{EventLocator, EventOptions};
 use super::hybrid::{EventAction, HybridSystem};
@@ -21,8 +22,9 @@ pub struct DriverOptions {
     pub event_time_tol: f64,
     /// Most internal steps over the whole run (`None`: no limit).
     pub max_steps: Option<u64>,
-    /// Most restarts after events over the whole run (`None`: no limit).
-    pub max_restarts: Option<u64>,
+    /// Most events (each a restart) over the whole run (`None`: no limit). Chattering
+    /// (see [`super::budget`]) ends a run whatever this is.
+    pub max_events: Option<u64>,
 }
 
 impl Default for DriverOptions {
@@ -30,7 +32,7 @@ impl Default for DriverOptions {
         DriverOptions {
             event_time_tol: 1e-12,
             max_steps: None,
-            max_restarts: None,
+            max_events: None,
         }
     }
 }
@@ -56,7 +58,6 @@ where
     S: HybridSystem,
 {
     let mut driver = Driver {
-        options,
         locator: EventLocator::new(
             Vec::new(),
             EventOptions {
@@ -67,7 +68,7 @@ where
         wants_f: observers.iter().any(|o| o.wants_derivative()),
         f: vec![0.0; integ.problem().dim()],
         y: integ.y().to_vec(),
-        steps: 0,
+        budget: Budget::new(options.max_steps, options.max_events),
         restarts: 0,
         piece: 0,
     };
@@ -94,21 +95,20 @@ where
     result
 }
 
-struct Driver<'o> {
-    options: &'o DriverOptions,
+struct Driver {
     locator: EventLocator,
     wants_f: bool,
     /// f at the latest step end or start, when an observer wants it.
     f: Vec<f64>,
     /// State at the latest piece boundary, event or step end.
     y: Vec<f64>,
-    steps: u64,
+    budget: Budget,
     restarts: u64,
     /// The piece being integrated.
     piece: usize,
 }
 
-impl Driver<'_> {
+impl Driver {
     fn run<I, S>(
         &mut self,
         integ: &mut I,
@@ -130,6 +130,7 @@ impl Driver<'_> {
         for k in 0..schedule.len() - 1 {
             let (t0, t1) = (schedule[k], schedule[k + 1]);
             self.piece = k;
+            self.budget.new_segment();
             integ.problem_mut().enter_piece(k, &self.y);
             if k > 0 {
                 self.restart(integ, t0, stats)?;
@@ -200,20 +201,19 @@ impl Driver<'_> {
         I: Integrator<Problem = Counted<S>>,
         S: HybridSystem,
     {
+        let t_end = *integ.problem().schedule().last().unwrap_or(&t1);
         loop {
-            if let Some(max) = self.options.max_steps
-                && self.steps >= max
-            {
-                return Err(SolverError::TooManySteps {
-                    t: integ.t(),
-                    tout: t1,
-                    max_steps: max,
-                });
-            }
-            self.steps += 1;
+            self.budget.step(integ.t(), t_end)?;
             let outcome = integ.step()?;
+            self.budget.check_progress(integ.t(), t1)?;
+            if self.budget.stiffness_check_due() {
+                self.budget.check_stiffness(&integ.stats(), integ.t(), t1)?;
+            }
             if let Some(events) = self.locator.next_event(integ)? {
                 let te = events[0].t;
+                for e in &events {
+                    self.budget.event(e.t)?;
+                }
                 if te == integ.t() {
                     self.y.copy_from_slice(integ.y());
                 } else {
@@ -300,11 +300,6 @@ impl Driver<'_> {
         t: f64,
         stats: &mut Stats,
     ) -> Result<(), SolverError> {
-        if let Some(max) = self.options.max_restarts
-            && self.restarts >= max
-        {
-            return Err(SolverError::TooManyRestarts { t, max_restarts: max });
-        }
         stats.accumulate(&integ.stats());
         integ.reinit(t, &self.y)?;
         self.restarts += 1;

@@ -15,6 +15,7 @@
 //!   model evaluation.
 //! - [`Tolerances`], [`StepControl`], [`Stats`] and [`SolverError`] are shared by all.
 
+pub mod budget;
 pub mod counting;
 pub mod driver;
 mod error;
@@ -27,6 +28,7 @@ mod stats;
 mod system;
 mod tolerances;
 
+pub use budget::{BudgetExceeded, CHATTER_EVENTS, DEFAULT_MAX_EVENTS};
 pub use counting::{Counted, Evaluations};
 pub use driver::DriverOptions;
 pub use error::{BackendFailure, SolverError};

@@ -22,16 +22,20 @@ pub use observers::Peak;
 
 use crate::error::{Error, Result};
 use crate::model::{ElementsOn, EvModel, Layout, N_STATES, Outputs};
+use crate::report::Short;
 use crate::ode::{AbsTol, DriverOptions, Observer, Stats, Tolerances};
 use crate::scenario::Scenario;
 use observers::{EventLog, Peaks, Trajectory};
 
-/// The default step budget of a run: 2·10⁶ internal steps over the whole horizon, 60× what
-/// RK45 needs for the stiffest built-in drive (the full stop's brake band, ~34 000 steps).
-pub const DEFAULT_MAX_STEPS: u64 = 2_000_000;
+/// The default step budget of a run: over 25× the most a built-in drive needs at any
+/// tolerance (RK45 on the full stop, ~37 000 steps at rtol 1e-13, most of them in the brake
+/// band).
+pub const DEFAULT_MAX_STEPS: u64 = 1_000_000;
 
-/// The default restart budget of a run: 10⁵ restarts after events.
-pub const DEFAULT_MAX_RESTARTS: u64 = 100_000;
+pub use crate::ode::{CHATTER_EVENTS, DEFAULT_MAX_EVENTS};
+
+/// The default limit on trajectory rows (about 300 bytes each in memory).
+pub const DEFAULT_MAX_ROWS: u64 = 1_000_000;
 
 /// Solver and output options of a simulation.
 #[derive(Debug, Clone, PartialEq)]
@@ -57,8 +61,12 @@ pub struct SimOptions {
     /// hopeless run (a tolerance the problem cannot meet takes ever smaller steps) instead of
     /// letting it run for hours; `None` removes it.
     pub max_steps: Option<u64>,
-    /// Most restarts after events over the whole run ([`DEFAULT_MAX_RESTARTS`]).
-    pub max_restarts: Option<u64>,
+    /// Most events (each a restart) over the whole run ([`DEFAULT_MAX_EVENTS`]); `None`: no
+    /// limit. Chattering ends a run whatever this is ([`crate::ode::BudgetExceeded`]).
+    pub max_events: Option<u64>,
+    /// Most trajectory rows the run may store, checked against [`estimated_rows`] before any
+    /// work; `None`: no limit.
+    pub max_rows: Option<u64>,
     /// Time tolerance of the located saturation-edge events, s.
     pub event_time_tol: f64,
 }
@@ -75,7 +83,8 @@ impl Default for SimOptions {
             rodas: RodasSettings::default(),
             output_step: 0.1,
             max_steps: Some(DEFAULT_MAX_STEPS),
-            max_restarts: Some(DEFAULT_MAX_RESTARTS),
+            max_events: Some(DEFAULT_MAX_EVENTS),
+            max_rows: Some(DEFAULT_MAX_ROWS),
             event_time_tol: 1e-12,
         }
     }
@@ -111,16 +120,20 @@ impl SimOptions {
         if let Some(a) = self.atol
             && !(a.is_finite() && a > 0.0)
         {
-            return Err(Error::invalid("atol", a, "must be finite and > 0"));
+            return Err(Error::invalid("atol", Short(a), "must be finite and > 0"));
         }
         if !(self.output_step.is_finite() && self.output_step > 0.0) {
             return Err(Error::invalid(
                 "output step",
-                self.output_step,
+                Short(self.output_step),
                 "must be finite and > 0",
             ));
         }
-        for (name, limit) in [("max steps", self.max_steps), ("max restarts", self.max_restarts)] {
+        for (name, limit) in [
+            ("max steps", self.max_steps),
+            ("max events", self.max_events),
+            ("max rows", self.max_rows),
+        ] {
             if limit == Some(0) {
                 return Err(Error::invalid(name, 0, "must be at least 1"));
             }
@@ -128,7 +141,7 @@ impl SimOptions {
         if !(self.event_time_tol.is_finite() && self.event_time_tol > 0.0) {
             return Err(Error::invalid(
                 "event time tolerance",
-                self.event_time_tol,
+                Short(self.event_time_tol),
                 "must be finite and > 0",
             ));
         }
@@ -149,7 +162,7 @@ impl SimOptions {
         DriverOptions {
             event_time_tol: self.event_time_tol,
             max_steps: self.max_steps,
-            max_restarts: self.max_restarts,
+            max_events: self.max_events,
         }
     }
 }
@@ -260,6 +273,38 @@ impl From<Error> for SimError {
     }
 }
 
+/// An upper bound on the rows a run of `scenario` stores at `output_step`, from the scenario
+/// alone, before any work: the output grid over the horizon, two rows per segment boundary
+/// (a profile interval and its zero crossing count as two segments) and the failure row.
+/// Events add one row each, at most [`SimOptions::max_events`]. `inf` when the grid alone
+/// cannot be counted.
+pub fn estimated_rows(scenario: &Scenario, output_step: f64) -> Result<f64> {
+    let (t0, t_end) = scenario.horizon();
+    let profile = scenario.drive_profile();
+    let grid = ((t_end - t0) / output_step).floor() + 1.0;
+    let mut segments = 0u64;
+    let mut points = profile.points().peekable();
+    while let (Some((ta, a0)), Some(&(_, a1))) = (points.next(), points.peek()) {
+        if ta >= t_end {
+            break;
+        }
+        segments += if a0 * a1 < 0.0 { 2 } else { 1 };
+    }
+    Ok(grid + 2.0 * segments as f64 + 1.0)
+}
+
+/// [`Error::TooManyRows`] if `rows` (for `what`) exceed `max_rows`.
+pub fn check_rows(rows: f64, max_rows: Option<u64>, what: impl FnOnce() -> String) -> Result<()> {
+    match max_rows {
+        Some(limit) if rows.is_nan() || rows > limit as f64 => Err(Error::TooManyRows {
+            rows,
+            limit,
+            detail: what(),
+        }),
+        _ => Ok(()),
+    }
+}
+
 /// Run a scenario.
 ///
 /// ```
@@ -272,22 +317,27 @@ pub fn simulate(
     scenario: &Scenario,
     options: &SimOptions,
 ) -> std::result::Result<Simulation, SimError> {
-    scenario.validate()?;
     let backend = options.validate()?;
-    let profile = scenario.drive_profile()?;
-    let (t0, t_end) = scenario.horizon()?;
+    let rows = estimated_rows(scenario, options.output_step)?;
+    check_rows(rows, options.max_rows, || {
+        let (t0, t_end) = scenario.horizon();
+        format!(
+            "a {} s horizon at an output step of {} s",
+            Short(t_end - t0),
+            Short(options.output_step)
+        )
+    })?;
+    let (t0, t_end) = scenario.horizon();
     let model = EvModel::with_elements(
         scenario.params.clone(),
         scenario.variants,
         scenario.elements.clone(),
-        &profile,
+        scenario.drive_profile(),
         t_end,
     )?;
     let layout = *model.layout();
     let y0 = model.initial_state();
-    let rows = ((t_end - t0) / options.output_step).ceil() as usize + 2 * model.segments().len() + 16;
-
-    let mut trajectory = Trajectory::new(t0, options.output_step, rows);
+    let mut trajectory = Trajectory::new(t0, options.output_step, rows as usize);
     let mut log = EventLog::default();
     let mut peaks = Peaks::default();
     let mut observers: [&mut dyn Observer<EvModel>; 3] = [&mut trajectory, &mut log, &mut peaks];
