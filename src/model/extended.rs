@@ -328,7 +328,38 @@ impl EvModel {
         })
     }
 
-    pub(super) fn x_fill_states(&self, pt: &XPoint, y: &[f64], dy: &mut [f64]) {
+    // The entry points from `OdeSystem`: out of line, so the case study's path they branch
+    // from stays small enough to inline into the backends' stages.
+
+    #[inline(never)]
+    pub(super) fn x_rhs(&self, t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        let pt = self.x_point(t, y)?;
+        self.x_fill_states(&pt, y, dy);
+        Ok(())
+    }
+
+    #[inline(never)]
+    pub(super) fn x_quadrature_rhs(&self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
+        let pt = self.x_point(t, y)?;
+        self.x_fill_quadratures(&pt, y, dq);
+        Ok(())
+    }
+
+    #[inline(never)]
+    pub(super) fn x_rhs_with_quadratures(
+        &self,
+        t: f64,
+        y: &[f64],
+        dy: &mut [f64],
+        dq: &mut [f64],
+    ) -> CallbackResult {
+        let pt = self.x_point(t, y)?;
+        self.x_fill_states(&pt, y, dy);
+        self.x_fill_quadratures(&pt, y, dq);
+        Ok(())
+    }
+
+    fn x_fill_states(&self, pt: &XPoint, y: &[f64], dy: &mut [f64]) {
         dy[NET_CHARGE] = pt.i_b;
         dy[MOMENTUM] = pt.pdot;
         if let Some(th) = &self.ext.thevenin {
@@ -345,7 +376,7 @@ impl EvModel {
         r_s * pt.i_b * pt.i_b + self.ext.r_armature * pt.i_a * pt.i_a
     }
 
-    pub(super) fn x_fill_quadratures(&self, pt: &XPoint, y: &[f64], dq: &mut [f64]) {
+    fn x_fill_quadratures(&self, pt: &XPoint, y: &[f64], dq: &mut [f64]) {
         let l = &self.layout;
         let q0 = l.states;
         let b = self.params.viscous_friction;
@@ -477,6 +508,7 @@ impl EvModel {
         })
     }
 
+    #[inline(never)]
     pub(super) fn x_jacobian(
         &self,
         t: f64,
@@ -501,6 +533,7 @@ impl EvModel {
         Ok(())
     }
 
+    #[inline(never)]
     pub(super) fn x_time_derivative(&self, t: f64, y: &[f64], dfdt: &mut [f64]) -> CallbackResult {
         let d = self.x_slopes(t, y)?;
         dfdt[NET_CHARGE] = d.t_i_b;
@@ -519,6 +552,7 @@ impl EvModel {
         2.0 * (r_s * pt.i_b * di_b + self.ext.r_armature * pt.i_a * di_a)
     }
 
+    #[inline(never)]
     pub(super) fn x_quadrature_jacobian(
         &self,
         t: f64,
@@ -576,6 +610,7 @@ impl EvModel {
         Ok(())
     }
 
+    #[inline(never)]
     pub(super) fn x_quadrature_time_derivative(
         &self,
         t: f64,
@@ -610,6 +645,7 @@ impl EvModel {
     }
 
     /// The active root functions' values (`hybrid.rs` says which are active).
+    #[inline(never)]
     pub(super) fn x_roots(&self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
         let needs_point = self.roots.iter().any(|r| {
             matches!(
@@ -647,6 +683,7 @@ impl EvModel {
 
     /// Every output with elements on. Where the point cannot be evaluated (the SOC outside
     /// the OCV table: only where a run has failed) the quantities that need it are NaN.
+    #[inline(never)]
     pub(super) fn x_outputs(&self, t: f64, y: &[f64]) -> Outputs {
         let p = &self.params;
         let l = &self.layout;

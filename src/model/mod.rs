@@ -599,27 +599,29 @@ const Q0: usize = DISTANCE;
 
 impl OdeSystem for EvModel {
     /// The dynamic states: `q1 − q10`, `p11` and the RC voltages.
+    #[inline]
     fn dim(&self) -> usize {
         self.layout.states
     }
 
     /// Eqs. (13)–(14) in the form `q̇1 = i`, `ṗ11 = (α i − b ω_m)/(m r_t) − (b ω_w + φ)/r_t`,
     /// which expands to the printed equations.
+    #[inline]
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
         if !self.plain {
-            let pt = self.x_point(t, y)?;
-            self.x_fill_states(&pt, y, dy);
-            return Ok(());
+            return self.x_rhs(t, y, dy);
         }
         let pt = self.point(t, y);
         self.fill_states(&pt, dy);
         Ok(())
     }
 
+    #[inline]
     fn has_jacobian(&self) -> bool {
         true
     }
 
+    #[inline]
     fn jacobian(
         &mut self,
         t: f64,
@@ -644,10 +646,12 @@ impl OdeSystem for EvModel {
 
     /// The active root functions of the current modes (`hybrid.rs`): with every element off,
     /// the saturation edges while the brakes are applied and none otherwise.
+    #[inline]
     fn num_roots(&self) -> usize {
         self.roots.len()
     }
 
+    #[inline]
     fn roots(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
         if self.plain {
             if self.mode.brakes_applied {
@@ -659,21 +663,22 @@ impl OdeSystem for EvModel {
     }
 
     /// Distance, the six charge and energy books, and the elements' books.
+    #[inline]
     fn num_quadratures(&self) -> usize {
         self.layout.quadratures()
     }
 
+    #[inline]
     fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
         if !self.plain {
-            let pt = self.x_point(t, y)?;
-            self.x_fill_quadratures(&pt, y, dq);
-            return Ok(());
+            return self.x_quadrature_rhs(t, y, dq);
         }
         let pt = self.point(t, y);
         self.fill_quadratures(&pt, y, dq);
         Ok(())
     }
 
+    #[inline]
     fn rhs_with_quadratures(
         &mut self,
         t: f64,
@@ -682,10 +687,7 @@ impl OdeSystem for EvModel {
         dq: &mut [f64],
     ) -> CallbackResult {
         if !self.plain {
-            let pt = self.x_point(t, y)?;
-            self.x_fill_states(&pt, y, dy);
-            self.x_fill_quadratures(&pt, y, dq);
-            return Ok(());
+            return self.x_rhs_with_quadratures(t, y, dy, dq);
         }
         let pt = self.point(t, y);
         self.fill_states(&pt, dy);
@@ -693,12 +695,14 @@ impl OdeSystem for EvModel {
         Ok(())
     }
 
+    #[inline]
     fn has_time_derivative(&self) -> bool {
         true
     }
 
     /// θ ramps at θ̇ on the segment, so ∂f/∂t = ∂f/∂m · dm/dθ · θ̇: non-zero only where the
     /// ratio follows θ (θ > 0) and θ is not clamped at the segment's ends.
+    #[inline]
     fn time_derivative(
         &mut self,
         t: f64,
@@ -716,10 +720,12 @@ impl OdeSystem for EvModel {
         Ok(())
     }
 
+    #[inline]
     fn has_quadrature_time_derivative(&self) -> bool {
         true
     }
 
+    #[inline]
     fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
         if !self.plain {
             return self.x_quadrature_time_derivative(t, y, dgdt);
@@ -738,10 +744,12 @@ impl OdeSystem for EvModel {
         Ok(())
     }
 
+    #[inline]
     fn has_quadrature_jacobian(&self) -> bool {
         true
     }
 
+    #[inline]
     fn quadrature_jacobian(
         &mut self,
         t: f64,

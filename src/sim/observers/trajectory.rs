@@ -1,7 +1,7 @@
 //! The trajectory: samples on a regular output grid (interpolated inside steps), at both
 //! sides of every segment boundary, at every located event and where a failed run stopped.
 
-use crate::model::{EvModel, Outputs, StateVec};
+use crate::model::{EvModel, StateVec};
 use crate::ode::{EventView, Observer, PointView, SolverError, StepView};
 use crate::sim::{Sample, SampleKind};
 
@@ -54,9 +54,12 @@ impl Trajectory {
     }
 
     fn push(&mut self, model: &EvModel, kind: SampleKind, t: f64, y: &[f64]) {
-        let state = StateVec::from_slice(y);
-        let out: Outputs = model.outputs(t, &state);
-        self.samples.push(Sample { kind, state, out });
+        // Built in the push: a sample is a few hundred bytes, copied once.
+        self.samples.push(Sample {
+            kind,
+            state: StateVec::from_slice(y),
+            out: model.outputs(t, y),
+        });
     }
 
     /// Grid samples in `(last, t_hi]`, skipping those within a hair of `avoid`.
