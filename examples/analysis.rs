@@ -710,7 +710,7 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     let low = run(&low);
     let sims = [full, &limited, &realistic, &low];
     let mut t = String::from(
-        "| | `full-stop` | + 16 A limits | `realistic` (16 A) | `realistic` with 1.8 A |\n|---|---|---|---|---|\n",
+        "| | `full-stop` | + 16 A limits | `realistic` (16 A) | `realistic`, 1.8 A traction limit |\n|---|---|---|---|---|\n",
     );
     let line = |name: &str, f: &dyn Fn(&Simulation) -> String| {
         format!("| {name} | {} |\n", sims.iter().map(|s| f(s)).collect::<Vec<_>>().join(" | "))

@@ -235,7 +235,7 @@ impl EvModel {
                 let (ocv, slope) = th.table.eval(soc).ok_or_else(|| {
                     let (lo, hi) = th.table.range();
                     CallbackError::Fatal(format!(
-                        "the state of charge {soc} left the OCV table's range [{lo}, {hi}] at t = {t}: the battery is {}",
+                        "the state of charge {soc:.6} left the OCV table's range [{lo}, {hi}]: the battery is {}",
                         if soc < lo { "empty" } else { "full" }
                     ))
                 })?;
@@ -254,7 +254,7 @@ impl EvModel {
                     let power = (alpha * omega_m + c.r_armature * i_a) * i_a;
                     let i_b = battery_current(e, c.r_series, power).ok_or_else(|| {
                         CallbackError::Fatal(format!(
-                            "at t = {t} the battery (EMF {e} V behind {} ohm) cannot deliver the {power} W the current limit asks for",
+                            "the battery (EMF {e:.4} V behind {} ohm) cannot deliver the {power:.1} W the current limit asks for",
                             c.r_series
                         ))
                     })?;
