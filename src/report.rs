@@ -115,13 +115,19 @@ const RC_COLUMNS: [Column; 2] = [
     ("rc_voltage_2 [V]", |o| o.rc_voltage[1]),
 ];
 const LIMIT_COLUMNS: [Column; 3] = [
-    ("current_limit_state [-]", |o| f64::from(o.current_limit_state)),
+    ("current_limit_state [-]", |o| {
+        f64::from(o.current_limit_state)
+    }),
     ("converter_ratio [-]", |o| o.converter_ratio),
     ("energy_controller [J]", |o| o.energy_controller),
 ];
-const STICK_SLIP_COLUMNS: [Column; 1] = [("wheel_stuck [bool]", |o| {
-    if o.wheel_stuck { 1.0 } else { 0.0 }
-})];
+const STICK_SLIP_COLUMNS: [Column; 1] =
+    [(
+        "wheel_stuck [bool]",
+        |o| {
+            if o.wheel_stuck { 1.0 } else { 0.0 }
+        },
+    )];
 
 /// The element columns of a run: those of the elements that were on.
 fn element_columns(sim: &Simulation) -> Vec<Column> {
@@ -412,7 +418,11 @@ pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
         row(
             &mut s,
             "element events",
-            if counts.is_empty() { "none".into() } else { counts.join(", ") },
+            if counts.is_empty() {
+                "none".into()
+            } else {
+                counts.join(", ")
+            },
         );
     }
     let st = &sim.stats;
@@ -458,13 +468,25 @@ pub fn event_table(sim: &Simulation) -> String {
         let edge = match (e.kind, upper) {
             (_, None) => "",
             (EventKind::CurrentLimitEntry | EventKind::CurrentLimitExit, Some(up)) => {
-                if up { "+limit" } else { "-limit" }
+                if up {
+                    "+limit"
+                } else {
+                    "-limit"
+                }
             }
             (EventKind::WheelReversed | EventKind::WheelReleased, Some(up)) => {
-                if up { "fwd" } else { "back" }
+                if up {
+                    "fwd"
+                } else {
+                    "back"
+                }
             }
             (EventKind::RollingBandEntry | EventKind::RollingBandExit, Some(up)) => {
-                if up { "+dv" } else { "-dv" }
+                if up {
+                    "+dv"
+                } else {
+                    "-dv"
+                }
             }
             (_, Some(true)) => "+delta",
             (_, Some(false)) => "-delta",

@@ -511,11 +511,16 @@ impl ScenarioSpec {
                 let _ = writeln!(s, "r0 = {}", toml_float(r0));
             }
             if !t.rc.is_empty() {
-                let pairs: Vec<String> = t
-                    .rc
-                    .iter()
-                    .map(|p| format!("[{}, {}]", toml_float(p.resistance), toml_float(p.capacitance)))
-                    .collect();
+                let pairs: Vec<String> =
+                    t.rc.iter()
+                        .map(|p| {
+                            format!(
+                                "[{}, {}]",
+                                toml_float(p.resistance),
+                                toml_float(p.capacitance)
+                            )
+                        })
+                        .collect();
                 let _ = writeln!(s, "rc = [{}]", pairs.join(", "));
             }
             let _ = writeln!(s, "initial_soc = {}", toml_float(t.initial_soc));

@@ -32,19 +32,24 @@ pub enum KeyKind {
     Integer,
     /// A string (names, variants).
     Text,
-    /// An array (the profile's points).
+    /// An array (the profile's points, RC pairs).
     Array,
+    /// A name or an array (an OCV table: a built-in name or `[[soc, volts], ...]`).
+    TextOrArray,
 }
 
 /// Every settable key, in the order of a scenario file, with its kind and its SI unit (as
 /// the CSV headers write units; `None` for names, variants, counts and ratios).
-const KEYS: [(&str, KeyKind, Option<&str>); 18] = [
+const KEYS: [(&str, KeyKind, Option<&str>); 33] = [
     ("name", KeyKind::Text, None),
     ("description", KeyKind::Text, None),
     ("battery_voltage", KeyKind::Text, None),
     ("cutoff", KeyKind::Text, None),
     ("cycles", KeyKind::Integer, None),
     ("t_end", KeyKind::Float, Some("s")),
+    ("brake_friction", KeyKind::Text, None),
+    ("current_limit", KeyKind::Float, Some("A")),
+    ("regen_current_limit", KeyKind::Float, Some("A")),
     ("parameters.capacity_ah", KeyKind::Float, Some("A*h")),
     ("parameters.nominal_voltage", KeyKind::Float, Some("V")),
     ("parameters.battery_resistance", KeyKind::Float, Some("Ohm")),
@@ -61,6 +66,18 @@ const KEYS: [(&str, KeyKind, Option<&str>); 18] = [
     ("parameters.ratio_max", KeyKind::Float, None),
     ("parameters.brake_torque", KeyKind::Float, Some("N*m")),
     ("parameters.delta", KeyKind::Float, Some("rad/s")),
+    ("road_load.rolling_coefficient", KeyKind::Float, None),
+    ("road_load.drag_area", KeyKind::Float, Some("m^2")),
+    ("road_load.air_density", KeyKind::Float, Some("kg/m^3")),
+    ("road_load.grade", KeyKind::Float, Some("rad")),
+    ("road_load.rolling_delta", KeyKind::Float, Some("m/s")),
+    ("road_load.gravity", KeyKind::Float, Some("m/s^2")),
+    ("battery.model", KeyKind::Text, None),
+    ("battery.ocv", KeyKind::TextOrArray, None),
+    ("battery.interpolation", KeyKind::Text, None),
+    ("battery.r0", KeyKind::Float, Some("Ohm")),
+    ("battery.rc", KeyKind::Array, None),
+    ("battery.initial_soc", KeyKind::Float, None),
 ];
 
 /// The profile's points: the one array key, listed after the rest.
@@ -104,7 +121,9 @@ pub fn unknown_key_among(key: &str, extra: &[&'static str]) -> Error {
         .iter()
         .min_by_key(|k| edit_distance(key, k))
         .filter(|k| edit_distance(key, k) <= key.len().max(3) / 3);
-    let hint = nearest.map(|k| format!("did you mean {k}? ")).unwrap_or_default();
+    let hint = nearest
+        .map(|k| format!("did you mean {k}? "))
+        .unwrap_or_default();
     Error::invalid(
         "scenario key",
         key,
@@ -137,13 +156,15 @@ fn coerce(key: &str, kind: KeyKind, value: toml::Value) -> Result<toml::Value> {
         KeyKind::Integer => "a whole number",
         KeyKind::Text => "a string",
         KeyKind::Array => "an array",
+        KeyKind::TextOrArray => "a name or an array",
     };
     match (kind, value) {
         (KeyKind::Float, V::Integer(i)) => Ok(V::Float(i as f64)),
         (KeyKind::Float, v @ V::Float(_))
         | (KeyKind::Integer, v @ V::Integer(_))
         | (KeyKind::Text, v @ V::String(_))
-        | (KeyKind::Array, v @ V::Array(_)) => Ok(v),
+        | (KeyKind::Array, v @ V::Array(_))
+        | (KeyKind::TextOrArray, v @ (V::String(_) | V::Array(_))) => Ok(v),
         (_, v) => Err(Error::invalid(key, &v, format!("must be {wanted}"))),
     }
 }
@@ -279,16 +300,22 @@ mod tests {
 
     #[test]
     fn every_key_of_a_scenario_file_is_settable() {
-        // The keys of the seed's TOML form (and t_end, which it omits) are exactly the list.
-        let table: toml::Table = toml::from_str(&Scenario::seed().to_toml()).unwrap();
+        // The keys of the TOML forms of the built-ins (and t_end, which they omit) are exactly
+        // the list: `realistic` switches every element on, so its form has every key.
         let mut found = vec!["t_end".to_string()];
-        for (k, v) in &table {
-            match v {
-                toml::Value::Table(t) => found.extend(t.keys().map(|leaf| format!("{k}.{leaf}"))),
-                _ => found.push(k.clone()),
+        for scenario in [Scenario::seed(), Scenario::realistic()] {
+            let table: toml::Table = toml::from_str(&scenario.to_toml()).unwrap();
+            for (k, v) in &table {
+                match v {
+                    toml::Value::Table(t) => {
+                        found.extend(t.keys().map(|leaf| format!("{k}.{leaf}")))
+                    }
+                    _ => found.push(k.clone()),
+                }
             }
         }
         found.sort();
+        found.dedup();
         let mut listed: Vec<String> = valid_keys().map(String::from).collect();
         listed.sort();
         assert_eq!(found, listed);
@@ -296,9 +323,11 @@ mod tests {
 
     #[test]
     fn every_physical_parameter_has_its_unit() {
-        for key in valid_keys().filter(|k| k.starts_with("parameters.")) {
-            let leaf = &key["parameters.".len()..];
-            let dimensionless = leaf.starts_with("ratio_");
+        for key in
+            valid_keys().filter(|k| k.starts_with("parameters.") || k.starts_with("road_load."))
+        {
+            let leaf = key.split_once('.').unwrap().1;
+            let dimensionless = leaf.starts_with("ratio_") || leaf == "rolling_coefficient";
             assert_eq!(unit(key).is_none(), dimensionless, "{key}");
         }
     }
@@ -327,9 +356,23 @@ mod tests {
             s.profile.points().collect::<Vec<_>>(),
             [(0.0, 0.0), (10.0, 45.0)]
         );
+        // The elements: a section the base lacks is created with the rest at its defaults.
+        let s = set_key(&seed, "road_load.grade", 0.05.into()).unwrap();
+        assert_eq!(s.elements.road_load.unwrap().grade, 0.05);
+        let s = set_key(&seed, "current_limit", 16.into()).unwrap();
+        assert_eq!(s.elements.current_limit.traction, Some(16.0));
+        let (k, v) = parse_assignment("battery.ocv=[[0.0, 40.0], [1.0, 54.0]]").unwrap();
+        let s = ScenarioForm::new(&seed)
+            .unwrap()
+            .with([("battery.model", &"thevenin".into()), (k.as_str(), &v)])
+            .unwrap();
+        assert!(s.elements.battery.thevenin().is_some());
         // Everything else stays as it was.
         let s = set_key(&seed, "parameters.delta", 0.01.into()).unwrap();
-        assert_eq!(s.with(|spec| spec.params = Params::default()).unwrap(), seed);
+        assert_eq!(
+            s.with(|spec| spec.params = Params::default()).unwrap(),
+            seed
+        );
     }
 
     #[test]

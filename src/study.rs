@@ -15,8 +15,8 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::scenario::Scenario;
 use crate::ode::JacobianSource;
+use crate::scenario::Scenario;
 use crate::sim::{CvodeSettings, SimOptions, Simulation, SolverKind, simulate};
 
 /// Options of a study.

@@ -4,8 +4,8 @@ use std::path::PathBuf;
 
 use clap::{Args, Parser, Subcommand};
 
-use evsim::ode::JacobianSource;
 use evsim::model::MAX_CYCLES;
+use evsim::ode::JacobianSource;
 use evsim::report::Short;
 use evsim::sim::{DEFAULT_MAX_EVENTS, DEFAULT_MAX_ROWS, SolverKind};
 

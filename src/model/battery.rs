@@ -83,7 +83,10 @@ impl OcvTable {
                 return Err(Error::invalid(
                     at,
                     s,
-                    format!("state of charge must increase (previous row {})", rows[k - 1].0),
+                    format!(
+                        "state of charge must increase (previous row {})",
+                        rows[k - 1].0
+                    ),
                 ));
             }
             if k > 0 && v < rows[k - 1].1 {
@@ -179,7 +182,12 @@ impl OcvTable {
             return None;
         }
         let k = self.interval(s);
-        let (x0, x1, y0, y1) = (self.soc[k], self.soc[k + 1], self.volts[k], self.volts[k + 1]);
+        let (x0, x1, y0, y1) = (
+            self.soc[k],
+            self.soc[k + 1],
+            self.volts[k],
+            self.volts[k + 1],
+        );
         let h = x1 - x0;
         match self.interpolation {
             Interpolation::Linear => {
@@ -211,7 +219,8 @@ impl OcvTable {
         }
         // Simpson's rule is exact on a cubic (and a linear) piece, and on any part of one.
         let f = |s: f64| self.eval(s).map_or(f64::NAN, |v| v.0);
-        let piece = |from: f64, to: f64| (to - from) / 6.0 * (f(from) + 4.0 * f(0.5 * (from + to)) + f(to));
+        let piece =
+            |from: f64, to: f64| (to - from) / 6.0 * (f(from) + 4.0 * f(0.5 * (from + to)) + f(to));
         let (ka, kb) = (self.interval(a), self.interval(b));
         if ka == kb {
             return piece(a, b);
@@ -229,7 +238,9 @@ impl OcvTable {
 /// turn or stay flat, scaled down where (α, β) leaves the circle of radius 3.
 fn fritsch_carlson(x: &[f64], y: &[f64]) -> Vec<f64> {
     let n = x.len();
-    let secant: Vec<f64> = (0..n - 1).map(|k| (y[k + 1] - y[k]) / (x[k + 1] - x[k])).collect();
+    let secant: Vec<f64> = (0..n - 1)
+        .map(|k| (y[k + 1] - y[k]) / (x[k + 1] - x[k]))
+        .collect();
     let mut d = vec![0.0; n];
     d[0] = secant[0];
     d[n - 1] = secant[n - 2];
@@ -478,8 +489,11 @@ impl BatteryTable {
                 }),
                 interpolation: Some(t.ocv.interpolation()),
                 r0: t.r0,
-                rc: (!t.rc.is_empty())
-                    .then(|| t.rc.iter().map(|p| vec![p.resistance, p.capacitance]).collect()),
+                rc: (!t.rc.is_empty()).then(|| {
+                    t.rc.iter()
+                        .map(|p| vec![p.resistance, p.capacitance])
+                        .collect()
+                }),
                 initial_soc: Some(t.initial_soc),
             },
         }
@@ -532,7 +546,14 @@ mod tests {
     /// plateau between steep rises.
     #[test]
     fn pchip_is_monotone_and_smooth() {
-        let rows = [(0.0, 30.0), (0.1, 40.0), (0.2, 40.5), (0.8, 40.6), (0.9, 50.0), (1.0, 51.0)];
+        let rows = [
+            (0.0, 30.0),
+            (0.1, 40.0),
+            (0.2, 40.5),
+            (0.8, 40.6),
+            (0.9, 50.0),
+            (1.0, 51.0),
+        ];
         let t = OcvTable::new(&rows, Interpolation::Pchip).unwrap();
         let mut prev = f64::NEG_INFINITY;
         for k in 0..=10_000 {
@@ -544,14 +565,20 @@ mod tests {
         }
         for &(s, _) in &rows[1..rows.len() - 1] {
             let (left, right) = (t.eval(s - 1e-9).unwrap().1, t.eval(s + 1e-9).unwrap().1);
-            assert!((left - right).abs() <= 1e-5 * left.abs().max(1.0), "slope jumps at {s}");
+            assert!(
+                (left - right).abs() <= 1e-5 * left.abs().max(1.0),
+                "slope jumps at {s}"
+            );
         }
         // The slope is the derivative of the value.
         for s in [0.05, 0.15, 0.5, 0.85, 0.95] {
             let h = 1e-6;
             let fd = (t.eval(s + h).unwrap().0 - t.eval(s - h).unwrap().0) / (2.0 * h);
             let an = t.eval(s).unwrap().1;
-            assert!((fd - an).abs() < 1e-6 * an.abs().max(1.0), "{s}: {fd} vs {an}");
+            assert!(
+                (fd - an).abs() < 1e-6 * an.abs().max(1.0),
+                "{s}: {fd} vs {an}"
+            );
         }
     }
 
@@ -594,10 +621,14 @@ mod tests {
             (vec![(0.0, 40.0), (1.5, 41.0)], "[0, 1]"),
             (vec![(0.0, -1.0), (1.0, 41.0)], "> 0"),
         ] {
-            let err = OcvTable::new(&rows, Interpolation::Linear).unwrap_err().to_string();
+            let err = OcvTable::new(&rows, Interpolation::Linear)
+                .unwrap_err()
+                .to_string();
             assert!(err.contains(needle), "{err}");
         }
-        let err = OcvTable::builtin("lead-acid", Interpolation::Pchip).unwrap_err().to_string();
+        let err = OcvTable::builtin("lead-acid", Interpolation::Pchip)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("nmc-13s"), "{err}");
     }
 
@@ -612,16 +643,39 @@ mod tests {
         let back = BatteryTable::from_battery(&b).to_battery().unwrap();
         assert_eq!(back, b);
         let named: BatteryTable = toml::from_str("model = \"thevenin\"").unwrap();
-        assert_eq!(named.to_battery().unwrap().thevenin().unwrap().ocv.name(), Some("nmc-13s"));
+        assert_eq!(
+            named.to_battery().unwrap().thevenin().unwrap().ocv.name(),
+            Some("nmc-13s")
+        );
         let misplaced: BatteryTable = toml::from_str("r0 = 0.01").unwrap();
         let err = misplaced.to_battery().unwrap_err().to_string();
-        assert!(err.contains("battery.r0") && err.contains("thevenin"), "{err}");
+        assert!(
+            err.contains("battery.r0") && err.contains("thevenin"),
+            "{err}"
+        );
         let three: BatteryTable =
-            toml::from_str("model = \"thevenin\"\nrc = [[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]").unwrap();
-        assert!(three.to_battery().unwrap_err().to_string().contains("one or two"));
+            toml::from_str("model = \"thevenin\"\nrc = [[1.0, 1.0], [1.0, 1.0], [1.0, 1.0]]")
+                .unwrap();
+        assert!(
+            three
+                .to_battery()
+                .unwrap_err()
+                .to_string()
+                .contains("one or two")
+        );
         let soc: BatteryTable = toml::from_str("model = \"thevenin\"\ninitial_soc = 1.2").unwrap();
-        assert!(soc.to_battery().unwrap_err().to_string().contains("battery.initial_soc"));
+        assert!(
+            soc.to_battery()
+                .unwrap_err()
+                .to_string()
+                .contains("battery.initial_soc")
+        );
         let bad: BatteryTable = toml::from_str("model = \"thevenin\"\nocv = 5").unwrap();
-        assert!(bad.to_battery().unwrap_err().to_string().contains("battery.ocv"));
+        assert!(
+            bad.to_battery()
+                .unwrap_err()
+                .to_string()
+                .contains("battery.ocv")
+        );
     }
 }

@@ -52,7 +52,11 @@ impl Sense {
 
     /// The sense of a nonzero value's sign.
     pub fn of(x: f64) -> Self {
-        if x < 0.0 { Sense::Backward } else { Sense::Forward }
+        if x < 0.0 {
+            Sense::Backward
+        } else {
+            Sense::Forward
+        }
     }
 }
 

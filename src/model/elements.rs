@@ -59,7 +59,11 @@ impl Elements {
         if self.brake_friction == BrakeFriction::StickSlip {
             on.push("stick-slip brakes".into());
         }
-        if on.is_empty() { "none".into() } else { on.join(", ") }
+        if on.is_empty() {
+            "none".into()
+        } else {
+            on.join(", ")
+        }
     }
 }
 

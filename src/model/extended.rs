@@ -286,7 +286,11 @@ impl EvModel {
                 c.road.map_or(0.0, |r| r.rolling * r.rolling_sign(v)),
             ),
             (true, WheelMode::Sliding(sense)) => (
-                if brakes { p.brake_torque * sense.sign() } else { 0.0 },
+                if brakes {
+                    p.brake_torque * sense.sign()
+                } else {
+                    0.0
+                },
                 rolling * sense.sign(),
             ),
             (true, WheelMode::Stuck) => {
@@ -372,7 +376,11 @@ impl EvModel {
 
     /// R_s' i_b² + R_a i_a²: the circuit's resistances but R0, which has its own book.
     fn resistive_power(&self, pt: &XPoint) -> f64 {
-        let r_s = if self.ext.thevenin.is_some() { 0.0 } else { self.ext.r_series };
+        let r_s = if self.ext.thevenin.is_some() {
+            0.0
+        } else {
+            self.ext.r_series
+        };
         r_s * pt.i_b * pt.i_b + self.ext.r_armature * pt.i_a * pt.i_a
     }
 
@@ -395,7 +403,9 @@ impl EvModel {
                 dq[k - q0] = th.r0 * pt.i_b * pt.i_b;
             }
             if let Some(k) = l.e_rc {
-                dq[k - q0] = (0..th.pairs).map(|j| y[2 + j] * y[2 + j] / th.rc[j][0]).sum();
+                dq[k - q0] = (0..th.pairs)
+                    .map(|j| y[2 + j] * y[2 + j] / th.rc[j][0])
+                    .sum();
             }
             if let Some(k) = l.e_ocv {
                 dq[k - q0] = pt.ocv * pt.i_b;
@@ -450,7 +460,11 @@ impl EvModel {
                 // (e − R_s i_b) i_b = P: di_b = (dP − i_b de) / (e − 2 R_s i_b).
                 let denom = pt.e - 2.0 * c.r_series * pt.i_b;
                 for k in 0..4 {
-                    let dpower = if k == MOMENTUM { alpha * pt.i_a * dwm } else { 0.0 };
+                    let dpower = if k == MOMENTUM {
+                        alpha * pt.i_a * dwm
+                    } else {
+                        0.0
+                    };
                     di_b[k] = (dpower - pt.i_b * de[k]) / denom;
                 }
                 t_power = alpha * pt.i_a * t_wm;
@@ -548,7 +562,11 @@ impl EvModel {
 
     /// ∂/∂x of R_s' i_b² + R_a i_a², for a slope pair (di_b, di_a).
     fn resistive_slope(&self, pt: &XPoint, di_b: f64, di_a: f64) -> f64 {
-        let r_s = if self.ext.thevenin.is_some() { 0.0 } else { self.ext.r_series };
+        let r_s = if self.ext.thevenin.is_some() {
+            0.0
+        } else {
+            self.ext.r_series
+        };
         2.0 * (r_s * pt.i_b * di_b + self.ext.r_armature * pt.i_a * di_a)
     }
 
@@ -590,7 +608,11 @@ impl EvModel {
                     j[(k - q0, col)] = 2.0 * th.r0 * pt.i_b * di_b;
                 }
                 if let Some(k) = l.e_ocv {
-                    let docv = if col == NET_CHARGE { -pt.ocv_slope * th.inv_capacity } else { 0.0 };
+                    let docv = if col == NET_CHARGE {
+                        -pt.ocv_slope * th.inv_capacity
+                    } else {
+                        0.0
+                    };
                     j[(k - q0, col)] = docv * pt.i_b + pt.ocv * di_b;
                 }
                 if let Some(k) = l.e_rc
@@ -656,7 +678,11 @@ impl EvModel {
                     | RootKind::ReleaseBackward
             )
         });
-        let pt = if needs_point { Some(self.x_point(t, y)?) } else { None };
+        let pt = if needs_point {
+            Some(self.x_point(t, y)?)
+        } else {
+            None
+        };
         let band = y[MOMENTUM] * self.inv.mass_tire_radius * self.inv.delta;
         let rolling = self
             .ext
@@ -672,7 +698,9 @@ impl EvModel {
                 RootKind::CurrentTraction => {
                     at(|p| p.i_u) - self.ext.limit_traction.unwrap_or(f64::INFINITY)
                 }
-                RootKind::CurrentRegen => at(|p| p.i_u) + self.ext.limit_regen.unwrap_or(f64::INFINITY),
+                RootKind::CurrentRegen => {
+                    at(|p| p.i_u) + self.ext.limit_regen.unwrap_or(f64::INFINITY)
+                }
                 RootKind::WheelStop => y[MOMENTUM] * self.inv.mass_tire_radius,
                 RootKind::ReleaseForward => at(|p| p.t_drive) - self.dry_torque(),
                 RootKind::ReleaseBackward => at(|p| p.t_drive) + self.dry_torque(),
@@ -723,8 +751,7 @@ impl EvModel {
             wheel_speed: pt.omega_w,
             motor_current: pt.i_a,
             motor_torque: p.torque_constant * pt.i_a,
-            wheel_torque: (p.torque_constant * pt.i_a - p.viscous_friction * pt.omega_m)
-                / pt.ratio,
+            wheel_torque: (p.torque_constant * pt.i_a - p.viscous_friction * pt.omega_m) / pt.ratio,
             brake_torque: pt.brake,
             net_charge_drawn: y[NET_CHARGE],
             charge_drawn: y[l.drawn],
@@ -743,7 +770,11 @@ impl EvModel {
             energy_r0: book(l.e_r0),
             energy_rc: book(l.e_rc),
             energy_rc_stored: rc_stored,
-            current_limit_state: if self.mode.battery_connected { self.limit.sign() } else { 0 },
+            current_limit_state: if self.mode.battery_connected {
+                self.limit.sign()
+            } else {
+                0
+            },
             converter_ratio: if self.mode.battery_connected && self.held_current().is_some() {
                 pt.i_b / pt.i_a
             } else {
@@ -785,15 +816,23 @@ mod tests {
     use super::*;
     use crate::model::battery::{Interpolation, OcvTable, RcPair, Thevenin};
     use crate::model::brakes::Sense;
-    use crate::model::{Battery, Cutoff, CurrentLimit, RoadLoad, StickProfile, Variants};
+    use crate::model::{Battery, CurrentLimit, Cutoff, RoadLoad, StickProfile, Variants};
     use crate::ode::{Counted, OdeSystem};
 
     fn thevenin(pairs: usize, interpolation: Interpolation) -> Battery {
         Battery::Thevenin(Thevenin {
             ocv: OcvTable::builtin("nmc-13s", interpolation).unwrap(),
             r0: Some(0.01),
-            rc: [RcPair { resistance: 0.004, capacitance: 7000.0 }, RcPair { resistance: 0.002, capacitance: 300.0 }]
-                [..pairs]
+            rc: [
+                RcPair {
+                    resistance: 0.004,
+                    capacitance: 7000.0,
+                },
+                RcPair {
+                    resistance: 0.002,
+                    capacitance: 300.0,
+                },
+            ][..pairs]
                 .to_vec(),
             initial_soc: 0.46,
         })
@@ -809,29 +848,75 @@ mod tests {
 
     /// Every combination the tests below sweep: the elements, the stick, the modes.
     fn cases() -> Vec<(String, EvModel)> {
-        let consistent = Variants { battery_voltage: BatteryVoltage::Consistent, cutoff: Cutoff::Zero };
+        let consistent = Variants {
+            battery_voltage: BatteryVoltage::Consistent,
+            cutoff: Cutoff::Zero,
+        };
         let seed = Variants::default();
-        let limit = CurrentLimit { traction: Some(5.0), regen: Some(4.0) };
+        let limit = CurrentLimit {
+            traction: Some(5.0),
+            regen: Some(4.0),
+        };
         let all = |friction, battery| Elements {
-            road_load: Some(RoadLoad { grade: 0.03, ..RoadLoad::default() }),
+            road_load: Some(RoadLoad {
+                grade: 0.03,
+                ..RoadLoad::default()
+            }),
             battery,
             current_limit: limit,
             brake_friction: friction,
         };
         let mut out = Vec::new();
         let configs = [
-            ("capacitor seed, road, limit", seed, all(BrakeFriction::Saturated, Battery::Capacitor)),
-            ("capacitor consistent, limit", consistent, Elements { current_limit: limit, ..Elements::default() }),
-            ("thevenin 2 RC pchip, all", consistent, all(BrakeFriction::Saturated, thevenin(2, Interpolation::Pchip))),
-            ("thevenin 1 RC linear, all", consistent, all(BrakeFriction::Saturated, thevenin(1, Interpolation::Linear))),
-            ("thevenin 0 RC, stick-slip", consistent, all(BrakeFriction::StickSlip, thevenin(0, Interpolation::Pchip))),
-            ("thevenin 2 RC, stick-slip", consistent, all(BrakeFriction::StickSlip, thevenin(2, Interpolation::Pchip))),
+            (
+                "capacitor seed, road, limit",
+                seed,
+                all(BrakeFriction::Saturated, Battery::Capacitor),
+            ),
+            (
+                "capacitor consistent, limit",
+                consistent,
+                Elements {
+                    current_limit: limit,
+                    ..Elements::default()
+                },
+            ),
+            (
+                "thevenin 2 RC pchip, all",
+                consistent,
+                all(BrakeFriction::Saturated, thevenin(2, Interpolation::Pchip)),
+            ),
+            (
+                "thevenin 1 RC linear, all",
+                consistent,
+                all(BrakeFriction::Saturated, thevenin(1, Interpolation::Linear)),
+            ),
+            (
+                "thevenin 0 RC, stick-slip",
+                consistent,
+                all(BrakeFriction::StickSlip, thevenin(0, Interpolation::Pchip)),
+            ),
+            (
+                "thevenin 2 RC, stick-slip",
+                consistent,
+                all(BrakeFriction::StickSlip, thevenin(2, Interpolation::Pchip)),
+            ),
         ];
         for (name, v, e) in configs {
-            for angles in [(10.0, 40.0), (45.0, 20.0), (30.0, 30.0), (0.0, 0.0), (-5.0, -45.0)] {
+            for angles in [
+                (10.0, 40.0),
+                (45.0, 20.0),
+                (30.0, 30.0),
+                (0.0, 0.0),
+                (-5.0, -45.0),
+            ] {
                 for limit_mode in [LimitMode::Linear, LimitMode::Traction, LimitMode::Regen] {
                     let wheels: &[WheelMode] = if e.brake_friction == BrakeFriction::StickSlip {
-                        &[WheelMode::Sliding(Sense::Forward), WheelMode::Sliding(Sense::Backward), WheelMode::Stuck]
+                        &[
+                            WheelMode::Sliding(Sense::Forward),
+                            WheelMode::Sliding(Sense::Backward),
+                            WheelMode::Stuck,
+                        ]
                     } else {
                         &[WheelMode::Free]
                     };
@@ -844,7 +929,10 @@ mod tests {
                             wheel
                         };
                         m.rebuild_roots();
-                        out.push((format!("{name}, θ {angles:?}, {limit_mode:?}, {:?}", m.wheel), m));
+                        out.push((
+                            format!("{name}, θ {angles:?}, {limit_mode:?}, {:?}", m.wheel),
+                            m,
+                        ));
                     }
                 }
             }
@@ -926,7 +1014,9 @@ mod tests {
                         let (mut fp, mut fm) = (vec![0.0; n], vec![0.0; n]);
                         m.rhs(t + h, &y, &mut fp).unwrap();
                         m.rhs(t - h, &y, &mut fm).unwrap();
-                        (0..n).map(|k| (fp[k] - fm[k]) / (2.0 * h)).collect::<Vec<_>>()
+                        (0..n)
+                            .map(|k| (fp[k] - fm[k]) / (2.0 * h))
+                            .collect::<Vec<_>>()
                     };
                     let (d1, d2) = (central(h), central(h / 2.0));
                     for k in 0..n {
@@ -956,11 +1046,21 @@ mod tests {
         };
         for v in [
             Variants::default(),
-            Variants { battery_voltage: BatteryVoltage::Consistent, cutoff: Cutoff::NonPositive },
+            Variants {
+                battery_voltage: BatteryVoltage::Consistent,
+                cutoff: Cutoff::NonPositive,
+            },
         ] {
             for angles in [(10.0, 40.0), (0.0, 0.0), (-10.0, -30.0)] {
                 let plain = model(angles, v, Elements::default());
-                let trivial = model(angles, v, Elements { road_load: Some(zero_road), ..Elements::default() });
+                let trivial = model(
+                    angles,
+                    v,
+                    Elements {
+                        road_load: Some(zero_road),
+                        ..Elements::default()
+                    },
+                );
                 let mut a = Counted::with_quadratures_as_states(plain);
                 let mut b = Counted::with_quadratures_as_states(trivial);
                 let y = [37.0, 350.0, 12.0, 40.0, 3.0, 100.0, 10.0, 5.0, 2.0];
@@ -970,7 +1070,12 @@ mod tests {
                 yb.push(0.0);
                 b.rhs(0.3, &yb, &mut fb).unwrap();
                 for k in 0..9 {
-                    assert!((fa[k] - fb[k]).abs() <= 1e-14 * fa[k].abs().max(1.0), "{k}: {} vs {}", fa[k], fb[k]);
+                    assert!(
+                        (fa[k] - fb[k]).abs() <= 1e-14 * fa[k].abs().max(1.0),
+                        "{k}: {} vs {}",
+                        fa[k],
+                        fb[k]
+                    );
                 }
                 assert_eq!(fb[9], 0.0);
                 let (oa, ob) = (a.inner().outputs(0.3, &y), b.inner().outputs(0.3, &yb));
@@ -994,7 +1099,10 @@ mod tests {
     #[test]
     fn the_converter_balances_power() {
         let e = Elements {
-            current_limit: CurrentLimit { traction: Some(5.0), regen: Some(4.0) },
+            current_limit: CurrentLimit {
+                traction: Some(5.0),
+                regen: Some(4.0),
+            },
             battery: thevenin(1, Interpolation::Pchip),
             ..Elements::default()
         };
@@ -1005,8 +1113,17 @@ mod tests {
             let pt = m.x_point(0.5, &y).unwrap();
             let o = m.outputs(0.5, &y);
             let u_a = m.params.torque_constant * pt.omega_m + m.params.armature_resistance * pt.i_a;
-            assert!((o.terminal_voltage * pt.i_b - u_a * pt.i_a).abs() < 1e-12 * (u_a * pt.i_a).abs());
-            assert_eq!(pt.i_a, if mode == LimitMode::Traction { 5.0 } else { -4.0 });
+            assert!(
+                (o.terminal_voltage * pt.i_b - u_a * pt.i_a).abs() < 1e-12 * (u_a * pt.i_a).abs()
+            );
+            assert_eq!(
+                pt.i_a,
+                if mode == LimitMode::Traction {
+                    5.0
+                } else {
+                    -4.0
+                }
+            );
             assert_eq!(o.current_limit_state, mode.sign());
             assert!(pt.i_u.abs() > pt.i_a.abs(), "{mode:?}: the limit binds");
         }

@@ -179,7 +179,9 @@ impl EvModel {
     /// sliding the way T_drive pushes.
     fn after_wheel_stop(&self, t: f64, y: &[f64]) -> WheelMode {
         match self.x_point_in(t, y, WheelMode::Stuck) {
-            Ok(pt) if pt.t_drive.abs() > self.dry_torque() => WheelMode::Sliding(Sense::of(pt.t_drive)),
+            Ok(pt) if pt.t_drive.abs() > self.dry_torque() => {
+                WheelMode::Sliding(Sense::of(pt.t_drive))
+            }
             _ => WheelMode::Stuck,
         }
     }

@@ -185,8 +185,13 @@ mod tests {
         let l = Layout::base();
         assert_eq!(
             (l.net_charge, l.momentum, l.distance, l.drawn, l.regenerated),
-            (super::super::NET_CHARGE, super::super::MOMENTUM, super::super::DISTANCE,
-             super::super::DRAWN, super::super::REGENERATED)
+            (
+                super::super::NET_CHARGE,
+                super::super::MOMENTUM,
+                super::super::DISTANCE,
+                super::super::DRAWN,
+                super::super::REGENERATED
+            )
         );
         assert_eq!(l.e_brake, super::super::E_BRAKE);
         assert_eq!(l.len, super::super::N_STATES);
@@ -202,7 +207,10 @@ mod tests {
         let books = [l.e_road, l.e_r0, l.e_rc, l.e_ocv, l.e_controller];
         assert_eq!(books, [Some(11), Some(12), Some(13), Some(14), Some(15)]);
         let no_rc = Layout::new(0, false, true, false);
-        assert_eq!((no_rc.e_r0, no_rc.e_rc, no_rc.e_ocv), (Some(9), None, Some(10)));
+        assert_eq!(
+            (no_rc.e_r0, no_rc.e_rc, no_rc.e_ocv),
+            (Some(9), None, Some(10))
+        );
     }
 
     #[test]

@@ -30,11 +30,18 @@ impl CurrentLimit {
 
     /// Each given limit finite and > 0.
     pub fn validate(&self) -> Result<()> {
-        for (name, limit) in [("current_limit", self.traction), ("regen_current_limit", self.regen)] {
+        for (name, limit) in [
+            ("current_limit", self.traction),
+            ("regen_current_limit", self.regen),
+        ] {
             if let Some(v) = limit
                 && !(v.is_finite() && v > 0.0)
             {
-                return Err(Error::invalid(name, v, "must be finite and > 0 (leave it out for no limit)"));
+                return Err(Error::invalid(
+                    name,
+                    v,
+                    "must be finite and > 0 (leave it out for no limit)",
+                ));
             }
         }
         Ok(())
@@ -83,9 +90,16 @@ mod tests {
 
     #[test]
     fn power_balance_holds_both_ways() {
-        for (e, r, p) in [(48.0, 1e-4, 600.0), (53.2, 0.0029, -400.0), (48.0, 0.0, 100.0)] {
+        for (e, r, p) in [
+            (48.0, 1e-4, 600.0),
+            (53.2, 0.0029, -400.0),
+            (48.0, 0.0, 100.0),
+        ] {
             let i = battery_current(e, r, p).unwrap();
-            assert!(((e - r * i) * i - p).abs() < 1e-12 * p.abs(), "{e} {r} {p}: {i}");
+            assert!(
+                ((e - r * i) * i - p).abs() < 1e-12 * p.abs(),
+                "{e} {r} {p}: {i}"
+            );
             assert_eq!(i.signum(), p.signum());
         }
         assert!(battery_current(48.0, 1.0, 600.0).is_none()); // beyond e²/4R = 576 W
@@ -95,9 +109,19 @@ mod tests {
     #[test]
     fn limits_must_be_positive() {
         CurrentLimit::default().validate().unwrap();
-        let err = CurrentLimit { traction: Some(0.0), regen: None }.validate().unwrap_err();
+        let err = CurrentLimit {
+            traction: Some(0.0),
+            regen: None,
+        }
+        .validate()
+        .unwrap_err();
         assert!(err.to_string().contains("current_limit"));
-        let err = CurrentLimit { traction: None, regen: Some(f64::INFINITY) }.validate().unwrap_err();
+        let err = CurrentLimit {
+            traction: None,
+            regen: Some(f64::INFINITY),
+        }
+        .validate()
+        .unwrap_err();
         assert!(err.to_string().contains("regen_current_limit"));
     }
 }

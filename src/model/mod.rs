@@ -483,7 +483,10 @@ impl EvModel {
         if self.plain {
             (self.speed(y), self.point(t, y).current)
         } else {
-            (self.speed(y), self.x_point(t, y).map_or(f64::NAN, |pt| pt.i_a))
+            (
+                self.speed(y),
+                self.x_point(t, y).map_or(f64::NAN, |pt| pt.i_a),
+            )
         }
     }
 
@@ -726,7 +729,12 @@ impl OdeSystem for EvModel {
     }
 
     #[inline]
-    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+    fn quadrature_time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dgdt: &mut [f64],
+    ) -> CallbackResult {
         if !self.plain {
             return self.x_quadrature_time_derivative(t, y, dgdt);
         }

@@ -140,10 +140,34 @@ mod tests {
     fn defaults_are_valid_and_bad_values_are_named() {
         RoadLoad::default().validate().unwrap();
         for (road, key) in [
-            (RoadLoad { drag_area: -0.1, ..RoadLoad::default() }, "road_load.drag_area"),
-            (RoadLoad { grade: 2.0, ..RoadLoad::default() }, "road_load.grade"),
-            (RoadLoad { rolling_delta: 0.0, ..RoadLoad::default() }, "road_load.rolling_delta"),
-            (RoadLoad { gravity: f64::NAN, ..RoadLoad::default() }, "road_load.gravity"),
+            (
+                RoadLoad {
+                    drag_area: -0.1,
+                    ..RoadLoad::default()
+                },
+                "road_load.drag_area",
+            ),
+            (
+                RoadLoad {
+                    grade: 2.0,
+                    ..RoadLoad::default()
+                },
+                "road_load.grade",
+            ),
+            (
+                RoadLoad {
+                    rolling_delta: 0.0,
+                    ..RoadLoad::default()
+                },
+                "road_load.rolling_delta",
+            ),
+            (
+                RoadLoad {
+                    gravity: f64::NAN,
+                    ..RoadLoad::default()
+                },
+                "road_load.gravity",
+            ),
         ] {
             let err = road.validate().unwrap_err().to_string();
             assert!(err.contains(key), "{err}");

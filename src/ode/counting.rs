@@ -183,7 +183,12 @@ impl<S: OdeSystem> OdeSystem for Counted<S> {
     fn has_quadrature_time_derivative(&self) -> bool {
         self.inner.has_quadrature_time_derivative()
     }
-    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+    fn quadrature_time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dgdt: &mut [f64],
+    ) -> CallbackResult {
         self.counts.time_derivative += 1;
         self.inner.quadrature_time_derivative(t, y, dgdt)
     }

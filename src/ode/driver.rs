@@ -254,7 +254,7 @@ impl Driver {
                         integ.set_stop_time(t1)?;
                         self.start_locator(integ)?;
                         self.fill_derivative(integ)?;
-            let f = self.f();
+                        let f = self.f();
                         let at = PointView {
                             piece: k,
                             t: te,

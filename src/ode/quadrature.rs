@@ -18,9 +18,13 @@ impl QuadratureControl {
     pub fn validate(&self, nq: usize) -> Result<(), SolverError> {
         match self {
             QuadratureControl::Off => Ok(()),
-            QuadratureControl::On(AbsTol::Scalar(a)) if (*a < 0.0 || a.is_nan()) => Err(
-                SolverError::invalid("quadrature atol", a, "must be >= 0 (infinity: uncontrolled)"),
-            ),
+            QuadratureControl::On(AbsTol::Scalar(a)) if (*a < 0.0 || a.is_nan()) => {
+                Err(SolverError::invalid(
+                    "quadrature atol",
+                    a,
+                    "must be >= 0 (infinity: uncontrolled)",
+                ))
+            }
             QuadratureControl::On(AbsTol::Scalar(_)) => Ok(()),
             QuadratureControl::On(AbsTol::Vector(v)) if v.len() != nq => Err(SolverError::invalid(
                 "quadrature atol",

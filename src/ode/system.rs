@@ -163,7 +163,12 @@ pub trait OdeSystem {
 
     /// ∂g/∂t into `dgdt` (zeroed before the call), the quadratures' counterpart of
     /// [`OdeSystem::time_derivative`].
-    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+    fn quadrature_time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dgdt: &mut [f64],
+    ) -> CallbackResult {
         let _ = (t, y, dgdt);
         Err(CallbackError::Fatal(
             "this problem has no analytic quadrature time derivative".into(),
@@ -246,7 +251,12 @@ impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
     fn has_quadrature_time_derivative(&self) -> bool {
         (**self).has_quadrature_time_derivative()
     }
-    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+    fn quadrature_time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dgdt: &mut [f64],
+    ) -> CallbackResult {
         (**self).quadrature_time_derivative(t, y, dgdt)
     }
     fn quadrature_jacobian(
@@ -278,7 +288,6 @@ impl Direction {
         self == Direction::Either || self == way
     }
 }
-
 
 /// Where an implicit method gets its Jacobian ∂f/∂y.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]

@@ -9,8 +9,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::ode::{
-    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, OdeSystem, SolverError,
-    Stats, StepControl, Tolerances, driver,
+    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, OdeSystem, SolverError, Stats,
+    StepControl, Tolerances, driver,
 };
 use crate::rk45::{Rk45, Rk45Config};
 use crate::rodas::{Rodas, RodasConfig};
@@ -262,7 +262,8 @@ impl BackendConfig {
                 Error::Unsupported(
                 "solver 'cvode' is not in this build (built without the `sundials` feature); use --solver rk45"
                     .into(),
-            )}),
+            )
+            }),
         }
     }
 
@@ -300,9 +301,10 @@ pub fn integrate<S: HybridSystem>(
     options: &DriverOptions,
     observers: &mut [&mut dyn Observer<S>],
 ) -> std::result::Result<Integration, SolverError> {
-    let t0 = *system.schedule().first().ok_or_else(|| {
-        SolverError::invalid("schedule", "(empty)", "needs a start and an end")
-    })?;
+    let t0 = *system
+        .schedule()
+        .first()
+        .ok_or_else(|| SolverError::invalid("schedule", "(empty)", "needs a start and an end"))?;
     // Neither backend has native quadratures yet: they integrate them as states.
     // No backend has native quadratures yet: they integrate them as states.
     let system = Counted::with_quadratures_as_states(system);
@@ -333,7 +335,7 @@ pub fn integrate<S: HybridSystem>(
 macro_rules! with_fixed_size {
     ($n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr) => {
         with_fixed_size!(@sizes $n, $y0, |$y| $fixed, $heap, $integ => $body;
-            1 2 3 4 5 6 7 8 9 10 11 12)
+            1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
     };
     (@sizes $n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr;
         $($size:literal)*) => {

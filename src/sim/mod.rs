@@ -12,18 +12,18 @@ pub mod observers;
 
 use serde::Serialize;
 
-pub use backend::{
-    BackendConfig, BackendSettings, CvodeSettings, Integration, MultistepMethod, RodasSettings,
-    Rk45Settings, SolverKind, StepLimits, integrate,
-};
 pub use crate::model::{BandEdge, EventKind, StateVec};
 pub use crate::ode::JacobianSource;
+pub use backend::{
+    BackendConfig, BackendSettings, CvodeSettings, Integration, MultistepMethod, Rk45Settings,
+    RodasSettings, SolverKind, StepLimits, integrate,
+};
 pub use observers::Peak;
 
 use crate::error::{Error, Result};
 use crate::model::{ElementsOn, EvModel, Layout, N_STATES, Outputs};
-use crate::report::Short;
 use crate::ode::{AbsTol, DriverOptions, Observer, Stats, Tolerances};
+use crate::report::Short;
 use crate::scenario::Scenario;
 use observers::{EventLog, Peaks, Trajectory};
 
@@ -341,8 +341,14 @@ pub fn simulate(
     let mut log = EventLog::default();
     let mut peaks = Peaks::default();
     let mut observers: [&mut dyn Observer<EvModel>; 3] = [&mut trajectory, &mut log, &mut peaks];
-    let run = integrate(&backend, model, &y0, &options.driver_options(), &mut observers)
-        .map_err(Error::from)?;
+    let run = integrate(
+        &backend,
+        model,
+        &y0,
+        &options.driver_options(),
+        &mut observers,
+    )
+    .map_err(Error::from)?;
 
     let sim = Simulation {
         scenario: scenario.name.clone(),
