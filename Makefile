@@ -9,7 +9,7 @@ SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # Debian's packages for the CVODE backend: SUNDIALS' headers and libraries, libclang for bindgen.
 DEB_PACKAGES := libsundials-dev libclang-dev valgrind
 
-.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck memcheck-run fuzz analysis analysis-check
+.PHONY: deps run test test-default test-no-sundials bench-build bench memcheck memcheck-run fuzz analysis analysis-check peers test-peers
 
 deps:
 	@if [ ! -f /usr/include/sundials/sundials_config.h ] || [ ! -f /usr/include/cvode/cvode.h ] \
@@ -39,6 +39,15 @@ bench-build:
 
 bench: deps
 	$(CARGO) bench
+
+# The peers bench (benches/peers, not built by the targets above): evsim's drives ported to
+# diffsol and ode_solvers, checked against an evsim reference, timed interleaved beside every
+# evsim backend, then the throughput batch. Output in target/peers/. PEERS_ARGS="--rounds 21".
+peers: deps
+	$(CARGO) run --release -p evsim-peers -- $(PEERS_ARGS)
+
+test-peers: deps
+	$(CARGO) test --release -p evsim-peers
 
 memcheck: deps memcheck-run
 

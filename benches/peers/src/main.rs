@@ -203,7 +203,7 @@ fn bench(args: &Args) -> Result<ExitCode, String> {
         writeln!(jsonl, "{v}").map_err(|e| format!("{}: {e}", jsonl_path.display()))
     };
     let solvers = Solver::all();
-    let reference_kind = SolverKind::default_kind();
+    let reference_kind = solvers::reference_kind();
 
     // Accuracy first.
     let mut prepared = Vec::new();
@@ -219,6 +219,9 @@ fn bench(args: &Args) -> Result<ExitCode, String> {
             "\n{name}: reference evsim-{reference_kind} at rtol {REFERENCE_RTOL:e}: {} steps, events {:?}, top speed {:.6} m/s",
             reference.steps, reference.events, reference.top_speed.1
         );
+        emit(json!({"kind": "reference", "drive": name, "solver": format!("evsim-{reference_kind}"),
+            "rtol": REFERENCE_RTOL, "steps": reference.steps, "events": reference.events,
+            "top_speed": reference.top_speed.1, "boundaries": reference.boundaries}))?;
         for other in SolverKind::available_kinds()
             .into_iter()
             .filter(|k| *k != reference_kind)
@@ -440,7 +443,7 @@ fn explain(what: &str) -> Result<ExitCode, String> {
         .ok_or_else(|| format!("--explain: no solver '{solver}'"))?;
     let tol = tolerance(tol)?;
     let p = Prepared::builtin(drive)?;
-    let reference = solvers::run_evsim(&p.scenario, SolverKind::default_kind(), REFERENCE_RTOL)?;
+    let reference = solvers::run_evsim(&p.scenario, solvers::reference_kind(), REFERENCE_RTOL)?;
     let run = solvers::run(solver, &p, tol)?;
     let m = p.drive.vehicle.mass;
     println!(
@@ -524,7 +527,7 @@ mod tests {
         for name in ["seed", "full-stop"] {
             let p = Prepared::builtin(name).unwrap();
             let reference =
-                solvers::run_evsim(&p.scenario, SolverKind::default_kind(), 1e-12).unwrap();
+                solvers::run_evsim(&p.scenario, solvers::reference_kind(), 1e-12).unwrap();
             for solver in Solver::all() {
                 let run = solvers::run(solver, &p, 1e-8).unwrap();
                 let e = errors(&run, &reference, p.drive.vehicle.mass).unwrap();

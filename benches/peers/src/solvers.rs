@@ -65,6 +65,15 @@ impl Prepared {
     }
 }
 
+/// The reference backend: CVODE where the build has it (the brief's choice), else RK45.
+pub fn reference_kind() -> SolverKind {
+    if SolverKind::Cvode.available() {
+        SolverKind::Cvode
+    } else {
+        SolverKind::Rk45
+    }
+}
+
 /// evsim's options for a bench run: atol = rtol and no output grid to speak of (one row at
 /// the start; the boundary rows are always recorded).
 pub fn evsim_options(kind: SolverKind, tol: f64) -> SimOptions {
@@ -111,7 +120,7 @@ pub fn run_evsim(scenario: &Scenario, kind: SolverKind, tol: f64) -> Result<Run,
         top_speed: (sim.top_speed.t, sim.top_speed.value),
         steps: sim.stats.steps,
         rhs_evals: sim.stats.rhs_evals,
-        jac_evals: Some(sim.stats.jac_evals).filter(|_| kind != SolverKind::Rk45),
+        jac_evals: Some(sim.stats.jac_evals).filter(|&j| j > 0),
     })
 }
 
