@@ -153,6 +153,25 @@ fn time(s: f64) -> String {
     }
 }
 
+/// The work-precision plots show the evsim backends and one line per peer family worth a
+/// reader's comparison; TR-BDF2 (order 2) and Dop853 (its crate's tableau bug, see
+/// `ode_solvers_port`) are in the tables only, which keeps the six-colour palette unambiguous.
+fn in_plot(s: Solver) -> bool {
+    !matches!(
+        s,
+        Solver::Diffsol(diffsol_port::Method::TrBdf2)
+            | Solver::OdeSolvers(ode_solvers_port::Method::Dop853)
+    )
+}
+
+fn tolerance_span(tols: &[f64]) -> String {
+    match (tols.first(), tols.last()) {
+        (Some(a), Some(b)) if tols.len() > 1 => format!("{a:.0e}…{b:.0e}"),
+        (Some(a), _) => format!("{a:.0e}"),
+        _ => String::new(),
+    }
+}
+
 /// One solver's check run on one drive and tolerance.
 struct Check {
     solver: Solver,
@@ -219,9 +238,11 @@ fn bench(args: &Args) -> Result<ExitCode, String> {
             "\n{name}: reference evsim-{reference_kind} at rtol {REFERENCE_RTOL:e}: {} steps, events {:?}, top speed {:.6} m/s",
             reference.steps, reference.events, reference.top_speed.1
         );
-        emit(json!({"kind": "reference", "drive": name, "solver": format!("evsim-{reference_kind}"),
+        emit(
+            json!({"kind": "reference", "drive": name, "solver": format!("evsim-{reference_kind}"),
             "rtol": REFERENCE_RTOL, "steps": reference.steps, "events": reference.events,
-            "top_speed": reference.top_speed.1, "boundaries": reference.boundaries}))?;
+            "top_speed": reference.top_speed.1, "boundaries": reference.boundaries}),
+        )?;
         for other in SolverKind::available_kinds()
             .into_iter()
             .filter(|k| *k != reference_kind)
@@ -330,8 +351,12 @@ Error: largest relative error of net charge, speed and distance at the segment b
         args.batch_seconds * 1e3
     );
     let mut summary_rows: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let mut plots = Vec::new();
     for ((p, per_tol), _reference) in prepared.iter().zip(&checks).zip(&references) {
         let name = &p.scenario.name;
+        // Work-precision points per solver: (median seconds, error).
+        let mut points: Vec<(Solver, Vec<(f64, f64)>)> =
+            solvers.iter().map(|&s| (s, Vec::new())).collect();
         let _ = writeln!(md, "#### `{name}`\n");
         let _ = writeln!(
             md,
@@ -376,6 +401,9 @@ Error: largest relative error of net charge, speed and distance at the segment b
                     ratio.map_or("–".into(), |x| format!("{x:.2}")),
                 );
                 wide.push((s.median, e.max));
+                if let Some(entry) = points.iter_mut().find(|(s, _)| *s == c.solver) {
+                    entry.1.push((s.median, e.max));
+                }
                 emit(json!({
                     "kind": "timing", "drive": name, "rtol": tol, "solver": c.solver.name(),
                     "median_s": s.median, "min_s": s.min, "max_s": s.max,
@@ -402,6 +430,26 @@ Error: largest relative error of net charge, speed and distance at the segment b
             eprintln!("  timed {name} rtol {tol:.0e}");
         }
         md.push('\n');
+        plots.push((name.clone(), points));
+    }
+    for (name, points) in &plots {
+        let series: Vec<evsim::plot::Series> = points
+            .iter()
+            .filter(|(s, _)| in_plot(*s))
+            .map(|(s, p)| (s.name(), p.clone()))
+            .collect();
+        let path = args.out.join(format!("work-precision-{name}.svg"));
+        evsim::plot::log_log(
+            &path,
+            &format!(
+                "{name}: error against time per drive, rtol = atol {}",
+                tolerance_span(&args.tols)
+            ),
+            "median time per drive [s]",
+            "error against the reference",
+            &series,
+        )
+        .map_err(|e| e.to_string())?;
     }
     // The compact form for PERFORMANCE.md: one row per drive and tolerance.
     let names: Vec<String> = solvers.iter().map(|s| s.name()).collect();
