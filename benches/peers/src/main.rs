@@ -26,8 +26,8 @@ use solvers::{Errors, Prepared, Solver, errors};
 use timing::{Contender, Summary, interleave};
 
 const USAGE: &str = "usage: evsim-peers [--rounds N] [--batch-ms MS] [--drives seed,full-stop] \
-[--rtols 1e-4,1e-6,1e-8,1e-10] [--out DIR] [--check-only] [--throughput N] [--seed S] \
-[--throughput-rtol R] [--threads N] [--explain SOLVER:DRIVE:RTOL]";
+[--rtols 1e-4,1e-6,1e-8,1e-10] [--out DIR] [--check-only] [--throughput-only] [--throughput N] [--seed S] \
+[--throughput-rtol R] [--throughput-repeats K] [--threads N] [--explain SOLVER:DRIVE:RTOL]";
 
 /// The accuracy gate: a peer further than this from the reference at rtol 1e-8 has a bug in
 /// its port, not a tolerance problem.
@@ -43,9 +43,11 @@ struct Args {
     tols: Vec<f64>,
     out: PathBuf,
     check_only: bool,
+    throughput_only: bool,
     throughput: usize,
     seed: u64,
     throughput_tol: f64,
+    throughput_repeats: usize,
     threads: usize,
     /// `solver:drive:rtol`: print that run's boundaries against the reference, and stop.
     explain: Option<String>,
@@ -59,9 +61,11 @@ fn parse_args() -> Result<Args, String> {
         tols: vec![1e-4, 1e-6, 1e-8, 1e-10],
         out: PathBuf::from("target/peers"),
         check_only: false,
+        throughput_only: false,
         throughput: 1000,
         seed: 2026,
         throughput_tol: 1e-8,
+        throughput_repeats: 3,
         threads: std::thread::available_parallelism().map_or(1, |n| n.get()),
         explain: None,
     };
@@ -69,6 +73,10 @@ fn parse_args() -> Result<Args, String> {
     while let Some(flag) = it.next() {
         if flag == "--check-only" {
             a.check_only = true;
+            continue;
+        }
+        if flag == "--throughput-only" {
+            a.throughput_only = true;
             continue;
         }
         if flag == "--help" || flag == "-h" {
@@ -87,6 +95,7 @@ fn parse_args() -> Result<Args, String> {
         match flag.as_str() {
             "--rounds" => a.rounds = positive(&value)?,
             "--threads" => a.threads = positive(&value)?,
+            "--throughput-repeats" => a.throughput_repeats = positive(&value)?,
             "--throughput" => {
                 a.throughput = value
                     .parse()
@@ -199,6 +208,14 @@ fn main() -> ExitCode {
 fn bench(args: &Args) -> Result<ExitCode, String> {
     if let Some(what) = &args.explain {
         return explain(what);
+    }
+    if args.throughput_only {
+        let mut print = |v: serde_json::Value| -> Result<(), String> {
+            println!("{v}");
+            Ok(())
+        };
+        throughput_report(args, &mut print)?;
+        return Ok(ExitCode::SUCCESS);
     }
     let cores = std::thread::available_parallelism().map_or(0, |n| n.get());
     let machine = format!("{}, {cores} cores", cpu_model());
@@ -529,11 +546,12 @@ fn throughput_report(
 ) -> Result<(), String> {
     let batch = throughput::scenarios(args.throughput, args.seed)?;
     println!(
-        "throughput: {} scenarios (seed {}), rtol {:e}, 1 and {} threads; load average {}",
+        "throughput: {} scenarios (seed {}), rtol {:e}, 1 and {} threads, median of {} passes each; load average {}",
         batch.len(),
         args.seed,
         args.throughput_tol,
         args.threads,
+        args.throughput_repeats,
         load_average()
     );
     println!(
@@ -542,21 +560,50 @@ fn throughput_report(
     );
     println!("|---|---|---|---|---|");
     for kind in SolverKind::available_kinds() {
-        let (one, ends1) = throughput::pass(&batch, kind, args.throughput_tol, 1);
-        let (all, ends_all) = throughput::pass(&batch, kind, args.throughput_tol, args.threads);
-        if ends1 != ends_all {
-            return Err(format!(
-                "evsim-{kind}: threaded drives ended in other states than serial ones"
-            ));
+        // Passes alternate (1 thread, all threads, all threads, 1 thread, …) so that a burst
+        // of other work on the machine lands on both; the medians are reported.
+        let (mut ones, mut alls) = (Vec::new(), Vec::new());
+        let mut serial_ends = None;
+        for r in 0..args.throughput_repeats {
+            let order = if r % 2 == 0 {
+                [1, args.threads]
+            } else {
+                [args.threads, 1]
+            };
+            for threads in order {
+                let (pass, ends) = throughput::pass(&batch, kind, args.throughput_tol, threads);
+                match &serial_ends {
+                    None => serial_ends = Some(ends),
+                    Some(first) if *first != ends => {
+                        return Err(format!(
+                            "evsim-{kind}: a {threads}-thread pass ended drives in other states than the first pass"
+                        ));
+                    }
+                    Some(_) => {}
+                }
+                if threads == 1 {
+                    ones.push(pass)
+                } else {
+                    alls.push(pass)
+                }
+            }
         }
-        let scaling = all.drives_per_second / one.drives_per_second;
+        let med = |v: &[throughput::Pass]| {
+            timing::median(&v.iter().map(|p| p.drives_per_second).collect::<Vec<_>>())
+        };
+        let (one, all) = (med(&ones), med(&alls));
+        let scaling = all / one;
         println!(
-            "| evsim-{kind} | {:.0} drives/s ({:.2} s) | {:.0} drives/s ({:.2} s) | {scaling:.2}× | {} |",
-            one.drives_per_second, one.seconds, all.drives_per_second, all.seconds, one.failures
+            "| evsim-{kind} | {one:.0} drives/s ({:.2} s) | {all:.0} drives/s ({:.2} s) | {scaling:.2}× | {} |",
+            batch.len() as f64 / one,
+            batch.len() as f64 / all,
+            ones.iter().chain(&alls).map(|p| p.failures).sum::<usize>()
         );
         emit(
             json!({"kind": "throughput", "solver": format!("evsim-{kind}"), "scenarios": batch.len(),
-            "seed": args.seed, "rtol": args.throughput_tol, "one_thread": one, "all_threads": all,
+            "seed": args.seed, "rtol": args.throughput_tol, "threads": args.threads,
+            "one_thread_drives_per_second": one, "all_threads_drives_per_second": all,
+            "one_thread_passes": ones, "all_threads_passes": alls,
             "scaling": scaling, "load_average_end": load_average()}),
         )?;
     }
