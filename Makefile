@@ -15,7 +15,7 @@ VENDORED_TARGET ?= target/vendored
 # bindgen, cmake for the vendored SUNDIALS 7 build, valgrind for the memcheck.
 DEB_PACKAGES := libsundials-dev libclang-dev cmake valgrind
 
-.PHONY: deps run test test-default test-vendored test-no-sundials bench-build bench memcheck memcheck-run lint fuzz analysis analysis-check test-slurm
+.PHONY: deps run test test-default test-vendored test-no-sundials bench-build bench memcheck memcheck-run lint fuzz analysis analysis-check test-slurm peers test-peers
 
 deps:
 	@if [ ! -f /usr/include/sundials/sundials_config.h ] || [ ! -f /usr/include/cvodes/cvodes.h ] \
@@ -64,6 +64,15 @@ lint: deps
 
 bench: deps
 	$(CARGO) bench
+
+# The peers bench (benches/peers, not built by the targets above): evsim's drives ported to
+# diffsol and ode_solvers, checked against an evsim reference, timed interleaved beside every
+# evsim backend, then the throughput batch. Output in target/peers/. PEERS_ARGS="--rounds 21".
+peers: deps
+	$(CARGO) run --release -p evsim-peers -- $(PEERS_ARGS)
+
+test-peers: deps
+	$(CARGO) test --release -p evsim-peers
 
 memcheck: deps memcheck-run
 
