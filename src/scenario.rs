@@ -17,6 +17,25 @@
 //! points = [[0.0, 0.0], [2.0, 0.0], [12.0, 45.0]]   # [t (s), θ (deg)] rows
 //! ```
 //!
+//! The elements of MODEL.md §8.4–8.7 are off unless the file switches them on:
+//!
+//! ```toml
+//! brake_friction = "stick-slip" # or "saturated" (the default)
+//! current_limit = 16.0          # A, traction; leave out for no limit
+//! regen_current_limit = 16.0    # A, regeneration
+//!
+//! [road_load]                   # any subset; SI units
+//! rolling_coefficient = 0.015
+//! drag_area = 0.6               # C_d·A, m²
+//! air_density = 1.2             # kg/m³
+//! grade = 0.0                   # rad, positive uphill
+//!
+//! [battery]
+//! model = "thevenin"            # or "capacitor"
+//! ocv = "nmc-13s"               # or [[soc, volts], ...]
+//! rc = [[0.0043, 7000.0]]       # [R (Ω), C (F)] pairs
+//! ```
+//!
 //! Limits, each an input error (exit code 2) naming what is wrong:
 //!
 //! - the file is a regular file (not a directory, FIFO or device) of at most 16 MiB
@@ -41,7 +60,10 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::error::{Error, Result};
-use crate::model::{BatteryVoltage, Cutoff, MAX_CYCLES, Params, StickProfile, Variants};
+use crate::model::{
+    Battery, BatteryTable, BatteryVoltage, BrakeFriction, CurrentLimit, Cutoff, Elements,
+    MAX_CYCLES, Params, RcPair, RoadLoad, StickProfile, Thevenin, Variants,
+};
 use crate::report::Short;
 
 /// The largest scenario file read, in bytes (16 MiB).
@@ -75,6 +97,8 @@ pub struct ScenarioSpec {
     pub cycles: u32,
     /// End of the horizon (default: the end of the repeated profile).
     pub t_end: Option<f64>,
+    /// Road load, battery model, current limit, brake friction (MODEL.md §8.4–8.7).
+    pub elements: Elements,
 }
 
 /// A complete, validated description of one drive: constructed only through validation
@@ -114,9 +138,19 @@ struct ScenarioFile {
     #[serde(default)]
     t_end: Option<f64>,
     #[serde(default)]
+    brake_friction: BrakeFriction,
+    #[serde(default)]
+    current_limit: Option<f64>,
+    #[serde(default)]
+    regen_current_limit: Option<f64>,
+    #[serde(default)]
     parameters: Params,
     #[serde(default)]
     profile: Option<ProfileTable>,
+    #[serde(default)]
+    road_load: Option<RoadLoad>,
+    #[serde(default)]
+    battery: Option<BatteryTable>,
 }
 
 #[derive(Debug, Clone, PartialEq, Deserialize)]
@@ -130,7 +164,7 @@ fn one() -> i64 {
 }
 
 /// Names of the built-in scenarios.
-pub const BUILTIN_NAMES: [&str; 2] = ["seed", "full-stop"];
+pub const BUILTIN_NAMES: [&str; 3] = ["seed", "full-stop", "realistic"];
 
 impl Scenario {
     /// Validate `spec`: parameters, the repeated profile and the horizon.
@@ -200,11 +234,45 @@ impl Scenario {
         .expect("the built-in scenario is valid")
     }
 
+    /// The seed drive as a vehicle: `full-stop`'s fixes and all four elements of MODEL.md
+    /// §8.4–8.7 at plausible values (MODEL.md §10.1 gives their sources): road load with
+    /// C_rr 0.015 and C_dA 0.6 m²; a 13s NMC pack (the built-in OCV table) at 45 % SOC, 48.1 V,
+    /// with R0 2.9 mΩ and one RC pair of 4.3 mΩ, 7000 F (τ = 30 s); the controller limited to
+    /// 16 A both ways, the motor's maximum-power current; stick–slip brakes.
+    pub fn realistic() -> Self {
+        let ocv = crate::model::OcvTable::builtin("nmc-13s", crate::model::Interpolation::Pchip)
+            .expect("the built-in OCV table is valid");
+        Scenario::new(ScenarioSpec {
+            name: "realistic".into(),
+            description: "the seed drive with road load, a Thevenin 13s NMC battery, a 16 A current limit and stick-slip brakes".into(),
+            elements: Elements {
+                road_load: Some(RoadLoad::default()),
+                battery: Battery::Thevenin(Thevenin {
+                    ocv,
+                    r0: Some(0.0029),
+                    rc: vec![RcPair {
+                        resistance: 0.0043,
+                        capacitance: 7000.0,
+                    }],
+                    initial_soc: crate::model::battery::DEFAULT_INITIAL_SOC,
+                }),
+                current_limit: CurrentLimit {
+                    traction: Some(16.0),
+                    regen: Some(16.0),
+                },
+                brake_friction: BrakeFriction::StickSlip,
+            },
+            ..Scenario::full_stop().into_spec()
+        })
+        .expect("the built-in scenario is valid")
+    }
+
     /// A built-in scenario by name.
     pub fn builtin(name: &str) -> Option<Self> {
         match name {
             "seed" => Some(Scenario::seed()),
             "full-stop" => Some(Scenario::full_stop()),
+            "realistic" => Some(Scenario::realistic()),
             _ => None,
         }
     }
@@ -283,6 +351,18 @@ impl Scenario {
                     format!("must be a whole number from 1 to {MAX_CYCLES}"),
                 )
             })?;
+        let elements = Elements {
+            road_load: file.road_load,
+            battery: match &file.battery {
+                None => Battery::Capacitor,
+                Some(table) => table.to_battery()?,
+            },
+            current_limit: CurrentLimit {
+                traction: file.current_limit,
+                regen: file.regen_current_limit,
+            },
+            brake_friction: file.brake_friction,
+        };
         let name = sanitize(&file.name.unwrap_or_else(|| default_name.to_string()));
         let chars = name.chars().count();
         if chars > MAX_NAME_CHARS {
@@ -303,6 +383,7 @@ impl Scenario {
             profile,
             cycles,
             t_end: file.t_end,
+            elements,
         })
     }
 }
@@ -320,12 +401,14 @@ impl ScenarioSpec {
             profile: StickProfile::seed(),
             cycles: 1,
             t_end: None,
+            elements: Elements::default(),
         }
     }
 
     /// Check parameters, the repeated profile and the horizon.
     fn validate(&self) -> Result<()> {
         self.params.validate()?;
+        self.elements.validate()?;
         let profile = self.profile.repeated(self.cycles)?;
         if let Some(t_end) = self.t_end {
             if !t_end.is_finite() {
@@ -382,6 +465,16 @@ impl ScenarioSpec {
         if let Some(t_end) = self.t_end {
             let _ = writeln!(s, "t_end = {}", toml_float(t_end));
         }
+        let e = &self.elements;
+        if e.brake_friction != BrakeFriction::Saturated {
+            let _ = writeln!(s, "brake_friction = \"{}\"", e.brake_friction);
+        }
+        if let Some(limit) = e.current_limit.traction {
+            let _ = writeln!(s, "current_limit = {}", toml_float(limit));
+        }
+        if let Some(limit) = e.current_limit.regen {
+            let _ = writeln!(s, "regen_current_limit = {}", toml_float(limit));
+        }
         let _ = writeln!(s, "\n[parameters]");
         for (name, value) in self.params.named_values() {
             let _ = writeln!(s, "{name} = {}", toml_float(value));
@@ -392,6 +485,46 @@ impl ScenarioSpec {
             .map(|(t, a)| format!("[{}, {}]", toml_float(t), toml_float(a)))
             .collect();
         let _ = writeln!(s, "\n[profile]\npoints = [{}]", points.join(", "));
+        if let Some(road) = &e.road_load {
+            let _ = writeln!(s, "\n[road_load]");
+            for (name, value) in road.named_values() {
+                let _ = writeln!(s, "{name} = {}", toml_float(value));
+            }
+        }
+        if let Some(t) = e.battery.thevenin() {
+            let _ = writeln!(s, "\n[battery]\nmodel = \"thevenin\"");
+            match t.ocv.name() {
+                Some(name) => {
+                    let _ = writeln!(s, "ocv = {}", toml_string(name));
+                }
+                None => {
+                    let rows: Vec<String> = t
+                        .ocv
+                        .rows()
+                        .map(|(soc, v)| format!("[{}, {}]", toml_float(soc), toml_float(v)))
+                        .collect();
+                    let _ = writeln!(s, "ocv = [{}]", rows.join(", "));
+                }
+            }
+            let _ = writeln!(s, "interpolation = \"{}\"", t.ocv.interpolation());
+            if let Some(r0) = t.r0 {
+                let _ = writeln!(s, "r0 = {}", toml_float(r0));
+            }
+            if !t.rc.is_empty() {
+                let pairs: Vec<String> =
+                    t.rc.iter()
+                        .map(|p| {
+                            format!(
+                                "[{}, {}]",
+                                toml_float(p.resistance),
+                                toml_float(p.capacitance)
+                            )
+                        })
+                        .collect();
+                let _ = writeln!(s, "rc = [{}]", pairs.join(", "));
+            }
+            let _ = writeln!(s, "initial_soc = {}", toml_float(t.initial_soc));
+        }
         s
     }
 }

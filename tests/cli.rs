@@ -625,6 +625,12 @@ fn sensitivity_bad_input_is_one_line_and_exit_2() {
             assert_input_error(&o, needle);
         }
     }
+    // The elements' parameters have no ∂f/∂p: a scenario with any of them on is refused,
+    // naming them.
+    if sundials {
+        let o = evsim(&["sensitivity", "--scenario", "realistic"]);
+        assert_input_error(&o, "road load");
+    }
     // The output files are checked before the run.
     let dir = tempfile::tempdir().unwrap();
     let o = evsim(&[

@@ -9,6 +9,8 @@
 pub mod args;
 pub mod output;
 pub mod sensitivity;
+#[cfg(feature = "sweep")]
+pub mod sweep;
 
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -60,6 +62,10 @@ pub fn run(command: Command) -> CliResult {
         Command::Compare(a) => compare_cmd(a),
         Command::DeltaStudy(a) => delta_cmd(a),
         Command::Sensitivity(a) => sensitivity::run(a),
+        #[cfg(feature = "sweep")]
+        Command::Sweep(a) => sweep::sweep_cmd(a),
+        #[cfg(feature = "sweep")]
+        Command::Merge(a) => sweep::merge_cmd(a),
         Command::Scenario(ScenarioCommand::List) => {
             let mut text = String::new();
             for name in BUILTIN_NAMES {

@@ -357,7 +357,7 @@ pub fn integrate<S: HybridSystem>(
 macro_rules! with_fixed_size {
     ($n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr) => {
         with_fixed_size!(@sizes $n, $y0, |$y| $fixed, $heap, $integ => $body;
-            1 2 3 4 5 6 7 8 9 10 11 12)
+            1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
     };
     (@sizes $n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr;
         $($size:literal)*) => {

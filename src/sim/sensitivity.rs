@@ -134,7 +134,9 @@ pub fn parameter_indices(names: &[&str]) -> Result<Vec<usize>> {
 
 /// The sensitivities of [`SENSITIVITY_OUTPUTS`] to the parameters `params` (a scenario
 /// file's keys; [`PARAMETER_NAMES`] for all) for a run of `scenario` with `options` on CVODE
-/// (the only backend that integrates sensitivities; `options.solver` must name it).
+/// (the only backend that integrates sensitivities; `options.solver` must name it), on the
+/// case study's model: a scenario with any element of MODEL.md §8 on (road load, a Thevenin
+/// battery, a current limit, stick-slip brakes) is refused.
 ///
 /// ```
 /// use evsim::model::PARAMETER_NAMES;
@@ -161,6 +163,15 @@ pub fn sensitivities(
     params: &[&str],
 ) -> Result<Sensitivities> {
     let indices = parameter_indices(params)?;
+    if !scenario.elements.all_off() {
+        // The analytic ∂f/∂p covers the case study's equations; the elements' own
+        // parameters and states (road load, RC pairs, limits, stick-slip) have none yet.
+        return Err(Error::Unsupported(format!(
+            "sensitivities cover the case study's model only, and scenario '{}' switches on {} (set them off in the scenario file)",
+            crate::scenario::sanitize(&scenario.name),
+            scenario.elements.describe()
+        )));
+    }
     if options.solver != super::SolverKind::Cvode {
         return Err(Error::invalid(
             "solver",
