@@ -43,8 +43,9 @@ edition = "2024"
 publish = false
 
 [dependencies]
-evsim = { path = "$root" }
-evsim_base = { path = "$base" }
+# The library only: the drives need neither the CLI nor sweeps.
+evsim = { path = "$root", default-features = false, features = ["sundials"] }
+evsim_base = { path = "$base", default-features = false, features = ["sundials"] }
 
 [profile.release]
 debug = 1

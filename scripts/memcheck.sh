@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
-# valgrind memcheck over the CLI on both built-in scenarios, the SUNDIALS example ports and the
-# CVODE test binaries (wrapper error paths, panics through callbacks, drops mid-run, every
-# solver option, quadratures and sensitivities), once against the system SUNDIALS (6.4.1 on
-# Debian 12) and once against the SUNDIALS 7.1.1 that sundials-sys vendors (built in
-# $VENDORED_TARGET, default target/vendored). Pass `system` or `vendored` to run only one.
-# Passes when every run reports "definitely lost: 0 bytes" and no invalid read or write.
+# valgrind memcheck over the CLI on both built-in scenarios and a sensitivity run, the SUNDIALS
+# example ports and the CVODE test binaries (wrapper error paths, panics through callbacks,
+# drops mid-run, every solver option, quadratures and sensitivities), once against the system
+# SUNDIALS (6.4.1 on Debian 12) and once against the SUNDIALS 7.1.1 that sundials-sys vendors
+# (built in $VENDORED_TARGET, default target/vendored). Pass `system` or `vendored` to run only
+# one. Passes when every run reports "definitely lost: 0 bytes" and no invalid read or write.
 # Takes a few minutes on a 2-core machine (the release builds included when cached).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -51,6 +51,10 @@ memcheck_build() {
   check "$label/simulate-full-stop" 0 "$bin/evsim" simulate --scenario full-stop --json
   check "$label/simulate-failure"   1 "$bin/evsim" simulate --max-steps 20 --csv "$logdir/fail.csv"
   check "$label/bad-input"          2 "$bin/evsim" simulate --rtol 2
+  # Forward sensitivities of the seed drive to all twelve parameters, with every output.
+  check "$label/sensitivity-seed"   0 "$bin/evsim" sensitivity --csv "$logdir/sens.csv" \
+    --trajectory --plot "$logdir/sens.svg"
+  check "$label/sensitivity-refused" 2 "$bin/evsim" sensitivity --scenario realistic
   check "$label/cv_roberts_dns"     0 "$bin/examples/cv_roberts_dns"
   check "$label/cv_direct_demo_ls"  0 "$bin/examples/cv_direct_demo_ls"
   check "$label/cv_adv_diff_bnd"    0 "$bin/examples/cv_adv_diff_bnd"

@@ -73,7 +73,11 @@ fn drive_from(
     .unwrap();
     let mut y0 = model.initial_state();
     set(&mut y0);
-    let config = options(solver, rtol).validate().unwrap();
+    // The elements' books, each with its error control, as `simulate` sets them.
+    let config = options(solver, rtol)
+        .validate()
+        .unwrap()
+        .with_quadratures(evsim::sim::quadrature_control(model.layout(), rtol));
     let mut trajectory = Trajectory::new(t0, 0.1, 1000);
     let mut log = EventLog::default();
     let mut observers: Vec<&mut dyn Observer<EvModel>> = vec![&mut trajectory, &mut log];

@@ -163,7 +163,12 @@ impl SimOptions {
             },
             N_STATES,
         )?;
-        Ok(config.with_quadratures(quadrature_control(self.atol.unwrap_or(self.rtol))))
+        Ok(config.with_quadratures(self.quadrature_control(&Layout::base())))
+    }
+
+    /// [`quadrature_control`] for a model laid out as `layout`, at these tolerances.
+    fn quadrature_control(&self, layout: &Layout) -> QuadratureControl {
+        quadrature_control(layout, self.atol.unwrap_or(self.rtol))
     }
 
     fn driver_options(&self) -> DriverOptions {
@@ -184,13 +189,16 @@ impl SimOptions {
 /// energies feed only the energy books: smooth functions of the states, integrated with
 /// the same steps at the method's order, they follow the states' accuracy without
 /// shrinking any step, so they stay out of the error test.
-pub fn quadrature_control(atol: f64) -> QuadratureControl {
-    use crate::model::{DISTANCE, DRAWN, E_BRAKE, REGENERATED};
-    let controlled = [DISTANCE, DRAWN, REGENERATED];
+pub fn quadrature_control(layout: &Layout, atol: f64) -> QuadratureControl {
+    // With an element on, every book is in the test: the elements' books (road work, R0,
+    // RC, OCV, controller energies) close MODEL.md §8.8's energy balance with the others,
+    // which the tests hold to 1e-8 J.
+    let elements = *layout != Layout::base();
+    let controlled = [layout.distance, layout.drawn, layout.regenerated];
     QuadratureControl::On(AbsTol::Vector(
-        (DISTANCE..=E_BRAKE)
+        (layout.states..layout.len)
             .map(|i| {
-                if controlled.contains(&i) {
+                if elements || controlled.contains(&i) {
                     atol
                 } else {
                     f64::INFINITY
@@ -369,6 +377,8 @@ pub fn simulate(
         t_end,
     )?;
     let layout = *model.layout();
+    // The elements on add books: each its error control.
+    let backend = backend.with_quadratures(options.quadrature_control(&layout));
     let y0 = model.initial_state();
     let mut trajectory = Trajectory::new(t0, options.output_step, rows as usize);
     let mut log = EventLog::default();
