@@ -51,7 +51,7 @@
 //! # Ok::<(), evsim::sim::SimError>(())
 //! ```
 //!
-//! Every sample carries the full state and every output of MODEL.md's table
+//! Every sample carries the full state and every output of docs/MODEL.md's table
 //! ([`model::Outputs`]); [`sim::Simulation::events`] is the log of breakpoints, zero
 //! crossings of the stick and entries into the brake's saturation band.
 #![warn(missing_docs)]

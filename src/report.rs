@@ -97,7 +97,7 @@ const COLUMNS: [Column; 25] = [
     ("energy_battery [J]", |o| o.energy_battery),
 ];
 
-/// The columns of the elements (MODEL.md §9.1), appended after `row` when the element is on.
+/// The columns of the elements (docs/MODEL.md §9.1), appended after `row` when the element is on.
 const ROAD_LOAD_COLUMNS: [Column; 2] = [
     ("road_load_force [N]", |o| o.road_load_force),
     ("energy_road [J]", |o| o.energy_road),

@@ -17,7 +17,7 @@
 //! points = [[0.0, 0.0], [2.0, 0.0], [12.0, 45.0]]   # [t (s), θ (deg)] rows
 //! ```
 //!
-//! The elements of MODEL.md §8.4–8.7 are off unless the file switches them on:
+//! The elements of docs/MODEL.md §8.4–8.7 are off unless the file switches them on:
 //!
 //! ```toml
 //! brake_friction = "stick-slip" # or "saturated" (the default)
@@ -97,7 +97,7 @@ pub struct ScenarioSpec {
     pub cycles: u32,
     /// End of the horizon (default: the end of the repeated profile).
     pub t_end: Option<f64>,
-    /// Road load, battery model, current limit, brake friction (MODEL.md §8.4–8.7).
+    /// Road load, battery model, current limit, brake friction (docs/MODEL.md §8.4–8.7).
     pub elements: Elements,
 }
 
@@ -234,8 +234,8 @@ impl Scenario {
         .expect("the built-in scenario is valid")
     }
 
-    /// The seed drive as a vehicle: `full-stop`'s fixes and all four elements of MODEL.md
-    /// §8.4–8.7 at plausible values (MODEL.md §10.1 gives their sources): road load with
+    /// The seed drive as a vehicle: `full-stop`'s fixes and all four elements of docs/MODEL.md
+    /// §8.4–8.7 at plausible values (docs/MODEL.md §10.1 gives their sources): road load with
     /// C_rr 0.015 and C_dA 0.6 m²; a 13s NMC pack (the built-in OCV table) at 45 % SOC, 48.1 V,
     /// with R0 2.9 mΩ and one RC pair of 4.3 mΩ, 7000 F (τ = 30 s); the controller limited to
     /// 16 A both ways, the motor's maximum-power current; stick–slip brakes.

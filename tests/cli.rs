@@ -54,7 +54,7 @@ fn simulate_prints_a_summary() {
     ] {
         assert!(out.contains(needle), "missing {needle:?} in\n{out}");
     }
-    // The top speed MODEL.md gives (10.5 m/s), read back from the summary line.
+    // The top speed docs/MODEL.md gives (10.5 m/s), read back from the summary line.
     let top: f64 = out
         .lines()
         .find(|l| l.trim_start().starts_with("top speed"))

@@ -1,6 +1,6 @@
 //! The EV model and the hybrid simulation against independent references: the matrix
 //! exponential of Eqs. (13)–(14) as printed, the energy balance, the other backend, and the
-//! figures MODEL.md gives.
+//! figures docs/MODEL.md gives.
 
 use evsim::model::{
     BatteryVoltage, Cutoff, EvModel, MOMENTUM, N_STATES, Params, StickProfile, Variants,
@@ -207,7 +207,7 @@ fn cvode_and_rk45_agree_on_both_scenarios() {
     }
 }
 
-/// MODEL.md's rough figures (2–3 digits).
+/// docs/MODEL.md's rough figures (2–3 digits).
 #[test]
 fn the_rough_figures_of_model_md_hold() {
     let close = |got: f64, want: f64, digits_rel: f64| ((got - want) / want).abs() < digits_rel;

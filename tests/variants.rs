@@ -1,4 +1,4 @@
-//! The elements of MODEL.md §8.4–8.7 — road load, the Thevenin battery, the current limit,
+//! The elements of docs/MODEL.md §8.4–8.7 — road load, the Thevenin battery, the current limit,
 //! stick–slip brakes — against independent results: closed forms (coasting against drag, a
 //! constant grade, rolling resistance, an RC circuit, a current-limited launch, a braking stop
 //! and a release), the matrix exponential, the OCV table's integral, the energy balance,
@@ -533,7 +533,7 @@ fn everything() -> Vec<Scenario> {
 }
 
 /// The battery's energy equals the kinetic energy plus every dissipated and stored book
-/// (MODEL.md §8.8) within 1e-8 relative at rtol 1e-10, on every backend, with every element on.
+/// (docs/MODEL.md §8.8) within 1e-8 relative at rtol 1e-10, on every backend, with every element on.
 #[test]
 fn the_energy_balance_closes_with_every_element_on() {
     for s in everything() {

@@ -1,4 +1,4 @@
-//! The battery (MODEL.md §8.5): the case study's capacitor, or a Thevenin equivalent circuit —
+//! The battery (docs/MODEL.md §8.5): the case study's capacitor, or a Thevenin equivalent circuit —
 //! an open-circuit voltage OCV(SOC) from a table, a series resistance R0 and one or two RC
 //! pairs for the polarisation.
 //!
@@ -337,10 +337,10 @@ impl Thevenin {
 /// Which battery model drives the circuit.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub enum Battery {
-    /// The case study's C element, e = q / C_b (MODEL.md §1, §8.1).
+    /// The case study's C element, e = q / C_b (docs/MODEL.md §1, §8.1).
     #[default]
     Capacitor,
-    /// OCV(SOC), R0 and RC pairs (MODEL.md §8.5).
+    /// OCV(SOC), R0 and RC pairs (docs/MODEL.md §8.5).
     Thevenin(Thevenin),
 }
 

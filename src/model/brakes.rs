@@ -1,4 +1,4 @@
-//! The friction law of the brakes (MODEL.md §5, §8.7): the case study's saturated law
+//! The friction law of the brakes (docs/MODEL.md §5, §8.7): the case study's saturated law
 //! φ = T_b sat(ω_w / δ), or stick–slip dry friction.
 //!
 //! Under stick–slip the driven axle's dry friction — the brakes while applied, and the

@@ -1,4 +1,4 @@
-//! The optional elements that make the case study's model a vehicle (MODEL.md §8.4–8.7): road
+//! The optional elements that make the case study's model a vehicle (docs/MODEL.md §8.4–8.7): road
 //! load, a Thevenin battery, a current limit and stick–slip brakes. Each is off by default;
 //! with all off the model is the case study's, bit for bit.
 

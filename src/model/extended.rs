@@ -1,4 +1,4 @@
-//! The model with any element on (MODEL.md §8.4–8.7): the right-hand side, the quadratures'
+//! The model with any element on (docs/MODEL.md §8.4–8.7): the right-hand side, the quadratures'
 //! integrands, their Jacobians and time derivatives, the root functions and the outputs.
 //! With every element off the case study's code in `mod.rs` runs instead, so the `seed` and
 //! `full-stop` results stay bit for bit what they were; with trivial elements (a road load

@@ -1,5 +1,5 @@
 //! The model's discrete side: the drive's segments are the pieces of the schedule, each
-//! freezing the stick's modes (MODEL.md, "Discrete modes are frozen per segment"); inside a
+//! freezing the stick's modes (docs/MODEL.md, "Discrete modes are frozen per segment"); inside a
 //! segment the elements add modes of their own — the controller at or below its current
 //! limits, the wheel sliding or stuck — and the active root functions are a list the model
 //! rebuilds whenever a mode changes (on entering a piece and at every event), each with its
@@ -95,7 +95,7 @@ impl BandEdge {
     }
 }
 
-/// What a root function measures (MODEL.md §7.4, §8.4–8.7).
+/// What a root function measures (docs/MODEL.md §7.4, §8.4–8.7).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum RootKind {

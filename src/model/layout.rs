@@ -105,7 +105,7 @@ pub struct Layout {
     pub drawn: usize,
     /// `∫ max(−i_b, 0) dt`, C.
     pub regenerated: usize,
-    /// Energy in the circuit's resistances, J (MODEL.md §2.4, §8.5–8.6).
+    /// Energy in the circuit's resistances, J (docs/MODEL.md §2.4, §8.5–8.6).
     pub e_resistance: usize,
     /// Energy of the motor axle's viscous friction, J.
     pub e_motor_friction: usize,

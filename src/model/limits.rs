@@ -1,4 +1,4 @@
-//! The motor controller's current limit (MODEL.md §8.6): the armature current saturates at
+//! The motor controller's current limit (docs/MODEL.md §8.6): the armature current saturates at
 //! +`current_limit` while driving and −`regen_current_limit` while regenerating.
 //!
 //! Below the limits the battery is connected straight to the armature, as in the case

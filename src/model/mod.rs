@@ -1,6 +1,6 @@
 //! The electric vehicle's bond-graph model, Eqs. (13)–(14) of the case study, with the
-//! choices MODEL.md fixes: the CVT ratio map, the brake model, frozen discrete modes and the
-//! variants, and the optional elements of MODEL.md §8.4–8.7 (road load, a Thevenin battery, a
+//! choices docs/MODEL.md fixes: the CVT ratio map, the brake model, frozen discrete modes and the
+//! variants, and the optional elements of docs/MODEL.md §8.4–8.7 (road load, a Thevenin battery, a
 //! current limit, stick–slip brakes: [`Elements`]). The model is an [`OdeSystem`]; it does
 //! not know which backend integrates it.
 //!
@@ -93,7 +93,7 @@ pub const E_BRAKE: usize = 8;
 /// Length of the state vector with every element off (states and quadratures).
 pub const N_STATES: usize = 9;
 
-/// The discrete modes, frozen over a segment (MODEL.md, "Discrete modes are frozen").
+/// The discrete modes, frozen over a segment (docs/MODEL.md, "Discrete modes are frozen").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 pub struct Mode {
     /// The sign of θ over the segment.
@@ -119,7 +119,7 @@ impl Mode {
     }
 }
 
-/// Every output of MODEL.md's table at one instant.
+/// Every output of docs/MODEL.md's table at one instant.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Outputs {
     /// Time, s.
@@ -207,7 +207,7 @@ pub struct Outputs {
 
 impl Outputs {
     /// The kinetic energy plus every dissipated and stored book: what the battery's energy
-    /// must equal (MODEL.md §2.5, §8).
+    /// must equal (docs/MODEL.md §2.5, §8).
     pub fn energy_accounted(&self) -> f64 {
         self.kinetic_energy
             + self.energy_resistance

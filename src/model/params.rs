@@ -1,4 +1,4 @@
-//! Physical parameters (MODEL.md, "States, parameters, derived constants") and the model
+//! Physical parameters (docs/MODEL.md, "States, parameters, derived constants") and the model
 //! variants that fix the case study's shortcomings.
 
 use serde::{Deserialize, Serialize};
@@ -186,7 +186,7 @@ impl Params {
     }
 }
 
-/// Which voltage drives the circuit (MODEL.md, "Variants").
+/// Which voltage drives the circuit (docs/MODEL.md, "Variants").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum BatteryVoltage {
@@ -197,7 +197,7 @@ pub enum BatteryVoltage {
     Consistent,
 }
 
-/// Where the battery is disconnected (MODEL.md, "Variants").
+/// Where the battery is disconnected (docs/MODEL.md, "Variants").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Cutoff {

@@ -1,4 +1,4 @@
-//! The operator's stick profile θ(t) (Fig. 4 of the case study, reconstructed in MODEL.md)
+//! The operator's stick profile θ(t) (Fig. 4 of the case study, reconstructed in docs/MODEL.md)
 //! and its split into segments of constant sign, on which the discrete modes are frozen.
 
 use crate::error::{Error, Result};
@@ -157,7 +157,7 @@ impl StickProfile {
         time_tolerance(self.start(), self.end())
     }
 
-    /// The default drive of MODEL.md: rest, upshift, cruise, downshift, coast, brake, hold,
+    /// The default drive of docs/MODEL.md: rest, upshift, cruise, downshift, coast, brake, hold,
     /// release, over 62 s.
     pub fn seed() -> Self {
         const POINTS: [(f64, f64); 9] = [

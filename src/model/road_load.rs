@@ -1,4 +1,4 @@
-//! Road load (MODEL.md §8.4): a resistive element on the vehicle's 1-junction,
+//! Road load (docs/MODEL.md §8.4): a resistive element on the vehicle's 1-junction,
 //!
 //! ```text
 //! F = C_rr M g s(v) + ½ ρ C_dA v |v| + M g sin(grade)

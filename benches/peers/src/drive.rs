@@ -2,7 +2,7 @@
 //! nine-state right-hand side (§2.2, §2.4), its Jacobian, the brake's saturation edges (§5)
 //! and the segments of constant stick sign with their frozen modes (§7). Nothing here calls
 //! evsim's model; the scenario is read from the TOML that `Scenario::to_toml` writes (the
-//! scenario-file format of MODEL.md §6.4), so the port shares evsim's input and nothing else.
+//! scenario-file format of docs/MODEL.md §6.4), so the port shares evsim's input and nothing else.
 
 use serde::Deserialize;
 
@@ -18,7 +18,7 @@ pub const DISTANCE: usize = 2;
 /// One state vector.
 pub type State = [f64; N];
 
-/// The vehicle's constants, derived as MODEL.md §3.2 says.
+/// The vehicle's constants, derived as docs/MODEL.md §3.2 says.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Vehicle {
     /// Torque constant α, N·m/A.
@@ -47,7 +47,7 @@ pub struct Vehicle {
     pub consistent_voltage: bool,
 }
 
-/// The modes and the stick line of one segment (MODEL.md §7.2: frozen over the segment).
+/// The modes and the stick line of one segment (docs/MODEL.md §7.2: frozen over the segment).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Mode {
     /// Segment start, s.
@@ -149,7 +149,7 @@ impl Drive {
             other => return Err(format!("cutoff '{other}'")),
         };
         // The profile played `cycles` times; each repetition shares its first point with the
-        // previous one's last (MODEL.md §6.3).
+        // previous one's last (docs/MODEL.md §6.3).
         let one = &file.profile.points;
         if one.len() < 2 {
             return Err("profile has fewer than two points".into());
@@ -228,7 +228,7 @@ fn segments(points: &[[f64; 2]], t_end: f64) -> Vec<(f64, f64, f64, f64)> {
     out
 }
 
-/// What the right-hand side computes on the way (MODEL.md §1.2).
+/// What the right-hand side computes on the way (docs/MODEL.md §1.2).
 struct Point {
     ratio: f64,
     omega_w: f64,
@@ -271,7 +271,7 @@ impl Vehicle {
         }
     }
 
-    /// dy/dt (MODEL.md §2.2 and the integrands of §2.4).
+    /// dy/dt (docs/MODEL.md §2.2 and the integrands of §2.4).
     pub fn rhs(&self, mode: &Mode, t: f64, y: &[f64], dy: &mut [f64]) {
         let pt = self.point(mode, t, y);
         let i = pt.current;
@@ -405,7 +405,7 @@ mod tests {
         );
     }
 
-    /// The hand-computed creep of MODEL.md §10.2: at m_min, brakes on and battery connected,
+    /// The hand-computed creep of docs/MODEL.md §10.2: at m_min, brakes on and battery connected,
     /// ω_w = (α e1/R − T_b m_min)/(α²/(R m_min) + b/m_min + b m_min) makes dp11/dt vanish.
     #[test]
     fn the_creep_speed_is_an_equilibrium() {

@@ -649,7 +649,7 @@ mod tests {
         }
     }
 
-    /// MODEL.md §10.2: the full stop enters the band once, at t = 52.014283 s.
+    /// docs/MODEL.md §10.2: the full stop enters the band once, at t = 52.014283 s.
     #[test]
     fn the_band_entry_of_the_full_stop() {
         let p = Prepared::builtin("full-stop").unwrap();

@@ -19,7 +19,7 @@ pub struct Run {
     pub jac_evals: Option<u64>,
 }
 
-/// The top speed as MODEL.md §7.6 defines it: the largest speed at step ends, plus the
+/// The top speed as docs/MODEL.md §7.6 defines it: the largest speed at step ends, plus the
 /// maximum inside a step where dv/dt turns from positive to non-positive and that maximum
 /// could beat the top so far (bounded by the larger end speed plus h·|dv/dt at the start|).
 #[derive(Debug, Clone, Copy)]
