@@ -31,8 +31,11 @@ pub enum Error {
         /// What is wrong, with the line where the parser knows it.
         message: String,
     },
-    /// No built-in scenario has this name, and no such file exists.
-    #[error("unknown scenario '{0}' (built-in: seed, full-stop, realistic; or give a TOML file)")]
+    /// No built-in scenario has this name (a name without `/` that does not end in `.toml`
+    /// is never read as a file).
+    #[error(
+        "unknown scenario '{0}': the built-ins are seed, full-stop, realistic; for a file, write ./{0} (a path with '/' or ending in .toml is a file)"
+    )]
     UnknownScenario(String),
     /// A file could not be read or written.
     #[error("{path}: {source}")]

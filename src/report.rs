@@ -97,7 +97,7 @@ const COLUMNS: [Column; 25] = [
     ("energy_battery [J]", |o| o.energy_battery),
 ];
 
-/// The columns of the elements (docs/MODEL.md §9.1), appended after `row` when the element is on.
+/// The columns of the elements (docs/MODEL.md §9.1), appended after `kind` when the element is on.
 const ROAD_LOAD_COLUMNS: [Column; 2] = [
     ("road_load_force [N]", |o| o.road_load_force),
     ("energy_road [J]", |o| o.energy_road),
@@ -130,8 +130,7 @@ const STICK_SLIP_COLUMNS: [Column; 1] =
     )];
 
 /// The element columns of a run: those of the elements that were on.
-fn element_columns(sim: &Simulation) -> Vec<Column> {
-    let on = sim.elements;
+fn element_columns(on: crate::model::ElementsOn) -> Vec<Column> {
     let mut cols = Vec::new();
     if on.road_load {
         cols.extend(ROAD_LOAD_COLUMNS);
@@ -149,36 +148,209 @@ fn element_columns(sim: &Simulation) -> Vec<Column> {
     cols
 }
 
-/// Write the trajectory as CSV: one row per sample, every output, a header with units, and
-/// two last columns saying whether the battery is charging and what the row is; then the
-/// columns of the elements that are on, if any.
+/// What a trajectory row is, as the CSV's `kind` column names it: `grid`; `start` and `end`
+/// of the horizon; `before` and `after` for the two rows of an interior segment boundary
+/// (the earlier segment's end, then the later one's start, at the same time); `event`;
+/// `failure`.
+pub fn row_kinds(sim: &Simulation) -> Vec<&'static str> {
+    let samples = &sim.samples;
+    let pair = |a: usize, b: usize| {
+        samples[a].kind == SampleKind::Boundary
+            && samples[b].kind == SampleKind::Boundary
+            && samples[a].out.t == samples[b].out.t
+    };
+    (0..samples.len())
+        .map(|i| match samples[i].kind {
+            SampleKind::Grid => "grid",
+            SampleKind::Event => "event",
+            SampleKind::Failure => "failure",
+            SampleKind::Boundary if i == 0 => "start",
+            SampleKind::Boundary if i + 1 < samples.len() && pair(i, i + 1) => "before",
+            SampleKind::Boundary if pair(i - 1, i) => "after",
+            SampleKind::Boundary if i + 1 == samples.len() => "end",
+            SampleKind::Boundary => "boundary",
+        })
+        .collect()
+}
+
+/// A column's name without its unit: `speed` for `speed [m/s]`.
+fn bare(header: &str) -> &str {
+    header.split(" [").next().unwrap_or(header)
+}
+
+/// The sign convention or meaning of a column, for the CSV's comment block (docs/MODEL.md §9.1).
+fn convention(name: &str) -> &'static str {
+    match name {
+        "t" => "time",
+        "stick_angle" => "theta; > 0 forward stick, < 0 braking",
+        "gear_ratio" => "CVT ratio m, wheel speed / motor speed; > 0",
+        "q1" => "charge of the C element, q10 + net_charge_drawn; grows as the battery discharges",
+        "battery_charge" => "q_batt = 2 q10 - q1",
+        "battery_voltage" => "q_batt / C_b (the OCV under Thevenin)",
+        "driving_voltage" => "e1, the voltage that drives the circuit",
+        "battery_current" => "positive while charging",
+        "battery_power" => "e1 * i; positive while discharging",
+        "speed" | "motor_speed" | "wheel_speed" => "positive forward",
+        "distance" => "distance travelled",
+        "motor_current" => "i; positive while the motor draws from the battery",
+        "motor_torque" => "positive driving forward, negative while regenerating",
+        "wheel_torque" => "CVT torque on the driven axle; positive driving forward",
+        "brake_torque" => "has the sign of the wheel speed: opposes the rotation",
+        "net_charge_drawn" => "q1 - q10; positive when the battery has lost charge overall",
+        "charge_drawn" | "charge_regenerated" => ">= 0, non-decreasing",
+        "energy_battery" => "positive when the battery has lost energy overall",
+        "charging" => "1 while the battery is charging (i < 0)",
+        "kind" => "grid, start, end, before/after (the two sides of a segment boundary), event, failure",
+        "road_load_force" => "positive against forward motion",
+        "current_limit_state" => "+1 at the traction limit, -1 at the regenerative one, 0 below",
+        "converter_ratio" => "i_b / i_a (1 below the limits)",
+        "wheel_stuck" => "1 while the wheel is stuck",
+        n if n.starts_with("energy_") || n == "kinetic_energy" => ">= 0",
+        _ => "",
+    }
+}
+
+/// One CSV column: its header, and its cell for row `i`.
+enum CsvColumn {
+    Number(Column),
+    Charging,
+    Kind,
+}
+
+fn csv_columns(on: crate::model::ElementsOn) -> Vec<(&'static str, CsvColumn)> {
+    let mut cols: Vec<(&'static str, CsvColumn)> =
+        COLUMNS.iter().map(|c| (c.0, CsvColumn::Number(*c))).collect();
+    cols.push(("charging [bool]", CsvColumn::Charging));
+    cols.push(("kind", CsvColumn::Kind));
+    cols.extend(element_columns(on).into_iter().map(|c| (c.0, CsvColumn::Number(c))));
+    cols
+}
+
+/// The names `--columns` takes for a run with these elements on, in the CSV's order (the
+/// headers without their units).
+pub fn csv_column_names(on: crate::model::ElementsOn) -> Vec<&'static str> {
+    csv_columns(on).iter().map(|(h, _)| bare(h)).collect()
+}
+
+/// The positions of `wanted` among [`csv_column_names`], in the order given; an unknown or
+/// repeated name is an error that lists the valid ones.
+pub fn select_columns(
+    on: crate::model::ElementsOn,
+    wanted: &[String],
+) -> std::result::Result<Vec<usize>, String> {
+    let names = csv_column_names(on);
+    let mut picked = Vec::with_capacity(wanted.len());
+    for w in wanted {
+        let w = w.trim();
+        let Some(k) = names.iter().position(|n| *n == w) else {
+            let near = names
+                .iter()
+                .find(|n| n.starts_with(&w[..w.len().min(3)]) && !w.is_empty())
+                .map(|n| format!("did you mean {n}? "))
+                .unwrap_or_default();
+            return Err(format!(
+                "--columns: no column '{}'; {near}the columns are {}",
+                crate::scenario::sanitize(&w.chars().take(40).collect::<String>()),
+                names.join(",")
+            ));
+        };
+        if picked.contains(&k) {
+            return Err(format!("--columns names '{w}' twice"));
+        }
+        picked.push(k);
+    }
+    if picked.is_empty() {
+        return Err("--columns needs at least one column".into());
+    }
+    Ok(picked)
+}
+
+/// Where a trajectory came from, for the `#` comment block of [`write_csv_documented`].
+#[derive(Debug, Clone, Default)]
+pub struct Provenance {
+    /// The command that made it (`evsim simulate`).
+    pub command: String,
+    /// The changes made to the scenario (`parameters.mass=250`, `profile=drive.csv`).
+    pub overrides: Vec<String>,
+}
+
+/// Write the trajectory as CSV: one row per sample, every output (or the columns at
+/// `columns`, positions among [`csv_column_names`]), a header with units, then `charging`
+/// and `kind`, then the columns of the elements that are on, if any.
 pub fn write_csv<W: Write>(sim: &Simulation, out: W) -> csv::Result<()> {
+    write_rows(sim, None, out)
+}
+
+/// [`write_csv`] after a block of `#` lines: the evsim version, the scenario and its
+/// overrides, the solver and tolerances, and each column's unit and sign convention. The
+/// rows stay readable with `pandas.read_csv(path, comment='#')`.
+pub fn write_csv_documented<W: Write>(
+    sim: &Simulation,
+    provenance: &Provenance,
+    columns: Option<&[usize]>,
+    mut out: W,
+) -> csv::Result<()> {
+    let mut head = String::new();
+    let _ = writeln!(
+        head,
+        "# evsim {} ({})",
+        env!("CARGO_PKG_VERSION"),
+        one_line(&provenance.command)
+    );
+    let _ = writeln!(head, "# scenario: {}", one_line(&sim.scenario));
+    if !provenance.overrides.is_empty() {
+        let shown: Vec<String> = provenance.overrides.iter().map(|o| one_line(o)).collect();
+        let _ = writeln!(head, "# overrides: {}", shown.join(", "));
+    }
+    let _ = writeln!(
+        head,
+        "# solver: {}, rtol {}, atol {} (each state in its SI unit)",
+        sim.solver,
+        Short(sim.rtol),
+        Short(sim.atol)
+    );
+    let _ = writeln!(
+        head,
+        "# columns: name [unit]: meaning or sign convention (docs/MODEL.md section 9.1)"
+    );
+    let all = csv_columns(sim.elements);
+    let shown: Vec<usize> = match columns {
+        Some(c) => c.to_vec(),
+        None => (0..all.len()).collect(),
+    };
+    for &k in &shown {
+        let header = all[k].0;
+        let _ = writeln!(head, "#   {header}: {}", convention(bare(header)));
+    }
+    out.write_all(head.as_bytes())?;
+    write_rows(sim, Some(&shown), out)
+}
+
+/// `text` without line breaks or `#`-line tricks: control characters replaced.
+fn one_line(text: &str) -> String {
+    crate::scenario::sanitize(text)
+}
+
+fn write_rows<W: Write>(sim: &Simulation, columns: Option<&[usize]>, out: W) -> csv::Result<()> {
     let mut w = csv::Writer::from_writer(out);
-    let extra = element_columns(sim);
-    let mut header: Vec<&str> = COLUMNS.iter().map(|c| c.0).collect();
-    header.extend(["charging [bool]", "row"]);
-    header.extend(extra.iter().map(|c| c.0));
-    w.write_record(&header)?;
-    let mut row: Vec<String> = Vec::with_capacity(header.len());
-    for s in &sim.samples {
+    let all = csv_columns(sim.elements);
+    let picked: Vec<&(&str, CsvColumn)> = match columns {
+        Some(c) => c.iter().filter_map(|&k| all.get(k)).collect(),
+        None => all.iter().collect(),
+    };
+    w.write_record(picked.iter().map(|(h, _)| *h))?;
+    let kinds = row_kinds(sim);
+    let mut row: Vec<String> = Vec::with_capacity(picked.len());
+    for (s, kind) in sim.samples.iter().zip(&kinds) {
         row.clear();
-        // The shortest representation that reads back to the same f64.
-        row.extend(COLUMNS.iter().map(|(_, get)| cell(get(&s.out))));
-        row.push(if s.out.charging {
-            "1".into()
-        } else {
-            "0".into()
-        });
-        row.push(
-            match s.kind {
-                SampleKind::Grid => "grid",
-                SampleKind::Boundary => "boundary",
-                SampleKind::Event => "event",
-                SampleKind::Failure => "failure",
-            }
-            .into(),
-        );
-        row.extend(extra.iter().map(|(_, get)| format!("{}", get(&s.out))));
+        for (_, col) in &picked {
+            row.push(match col {
+                // The shortest representation that reads back to the same f64.
+                CsvColumn::Number((_, get)) => cell(get(&s.out)),
+                CsvColumn::Charging => if s.out.charging { "1" } else { "0" }.into(),
+                CsvColumn::Kind => (*kind).into(),
+            });
+        }
         w.write_record(&row)?;
     }
     w.flush()?;
@@ -464,33 +636,7 @@ pub fn event_table(sim: &Simulation) -> String {
         "kind", "t [s]", "speed [m/s]", "stick [deg]", "edge"
     );
     for e in &sim.events {
-        let upper = e.edge.map(|b| b == crate::model::BandEdge::Upper);
-        let edge = match (e.kind, upper) {
-            (_, None) => "",
-            (EventKind::CurrentLimitEntry | EventKind::CurrentLimitExit, Some(up)) => {
-                if up {
-                    "+limit"
-                } else {
-                    "-limit"
-                }
-            }
-            (EventKind::WheelReversed | EventKind::WheelReleased, Some(up)) => {
-                if up {
-                    "fwd"
-                } else {
-                    "back"
-                }
-            }
-            (EventKind::RollingBandEntry | EventKind::RollingBandExit, Some(up)) => {
-                if up {
-                    "+dv"
-                } else {
-                    "-dv"
-                }
-            }
-            (_, Some(true)) => "+delta",
-            (_, Some(false)) => "-delta",
-        };
+        let edge = edge_label(e.kind, e.edge);
         let _ = writeln!(
             s,
             "{:<w$} {:>20} {:>14.6e} {:>12} {:>6}",
@@ -502,4 +648,260 @@ pub fn event_table(sim: &Simulation) -> String {
         );
     }
     s
+}
+
+/// The label the event table gives an event's edge (`+delta`, `-limit`, `fwd`, …), empty
+/// where it has none.
+fn edge_label(kind: EventKind, edge: Option<crate::model::BandEdge>) -> &'static str {
+    let Some(edge) = edge else { return "" };
+    let up = edge == crate::model::BandEdge::Upper;
+    match kind {
+        EventKind::CurrentLimitEntry | EventKind::CurrentLimitExit => {
+            if up { "+limit" } else { "-limit" }
+        }
+        EventKind::WheelReversed | EventKind::WheelReleased => {
+            if up { "fwd" } else { "back" }
+        }
+        EventKind::RollingBandEntry | EventKind::RollingBandExit => {
+            if up { "+dv" } else { "-dv" }
+        }
+        _ => {
+            if up { "+delta" } else { "-delta" }
+        }
+    }
+}
+
+/// An event as `evsim events --json` prints it: every column of the text table, under the
+/// keys of `simulate --json` (`kind`, `t`, `edge`, and `v` for the speed).
+#[derive(Debug, Serialize)]
+pub struct EventJson {
+    /// Kind.
+    pub kind: EventKind,
+    /// Time, s.
+    pub t: f64,
+    /// Vehicle speed there, m/s.
+    pub v: f64,
+    /// Stick angle there, degrees.
+    pub stick_angle: f64,
+    /// The edge's sign (+1 upper, −1 lower), as in `simulate --json`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub edge: Option<i8>,
+    /// The edge as the text table shows it (`+delta`, `-limit`, `fwd`, …).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub edge_label: Option<&'static str>,
+}
+
+/// The event log as `evsim events --json` prints it.
+pub fn event_records(sim: &Simulation) -> Vec<EventJson> {
+    sim.events
+        .iter()
+        .map(|e| EventJson {
+            kind: e.kind,
+            t: e.t,
+            v: e.speed,
+            stick_angle: e.stick_angle,
+            edge: e.edge.map(crate::model::BandEdge::sign),
+            edge_label: e.edge.map(|_| edge_label(e.kind, e.edge)),
+        })
+        .collect()
+}
+
+/// Solver counters of a study point, named as in `simulate --json`'s `stats`.
+#[derive(Debug, Serialize)]
+pub struct StatsJson {
+    /// Internal steps.
+    pub steps: u64,
+    /// Right-hand-side evaluations.
+    pub rhs_evals: u64,
+    /// Jacobian evaluations.
+    pub jac_evals: u64,
+}
+
+/// A study point's relative errors against the reference, keyed by the quantities'
+/// `simulate --json` names (without units: the errors are relative).
+#[derive(Debug, Serialize)]
+pub struct RelativeErrors {
+    /// The largest of the three.
+    pub max: f64,
+    /// Of the net charge drawn.
+    pub net_charge_drawn: f64,
+    /// Of the speed.
+    pub v: f64,
+    /// Of the distance.
+    pub x: f64,
+}
+
+/// A point of `evsim study --json`.
+#[derive(Debug, Serialize)]
+pub struct StudyPointJson {
+    /// Backend.
+    pub solver: String,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance, when given (else rtol × 1 unit).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub atol: Option<f64>,
+    /// `"ok"` or `"failed"`.
+    pub status: &'static str,
+    /// The failure, when there was one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// Relative errors (null for a failed point).
+    pub rel_error: RelativeErrors,
+    /// Solver counters.
+    pub stats: StatsJson,
+    /// Median wall time over the repeats, s.
+    pub median_wall_time_s: f64,
+}
+
+/// Which run a study measured against.
+#[derive(Debug, Serialize)]
+pub struct ReferenceJson {
+    /// Backend.
+    pub solver: String,
+    /// Relative tolerance.
+    pub rtol: f64,
+}
+
+/// `evsim study --json`.
+#[derive(Debug, Serialize)]
+pub struct StudyJson {
+    /// Scenario name.
+    pub scenario: String,
+    /// The reference run.
+    pub reference: ReferenceJson,
+    /// Every point, solver by solver, loosest tolerance first.
+    pub points: Vec<StudyPointJson>,
+}
+
+impl StudyJson {
+    /// The study, with the absolute tolerance its runs used if one was given.
+    pub fn new(study: &crate::study::Study, atol: Option<f64>) -> Self {
+        StudyJson {
+            scenario: study.scenario.clone(),
+            reference: ReferenceJson {
+                solver: study.reference_solver.to_string(),
+                rtol: study.reference_rtol,
+            },
+            points: study
+                .points
+                .iter()
+                .map(|p| StudyPointJson {
+                    solver: p.solver.to_string(),
+                    rtol: p.rtol,
+                    atol,
+                    status: if p.failure.is_some() { "failed" } else { "ok" },
+                    error: p.failure.clone(),
+                    rel_error: RelativeErrors {
+                        max: p.error,
+                        net_charge_drawn: p.error_charge,
+                        v: p.error_speed,
+                        x: p.error_distance,
+                    },
+                    stats: StatsJson {
+                        steps: p.steps,
+                        rhs_evals: p.rhs_evals,
+                        jac_evals: p.jac_evals,
+                    },
+                    median_wall_time_s: p.median_seconds,
+                })
+                .collect(),
+        }
+    }
+}
+
+/// The final speed and distance of a δ-study run, as `simulate --json`'s `final` names them.
+#[derive(Debug, Serialize)]
+pub struct FinalJson {
+    /// Speed, m/s.
+    pub v: f64,
+    /// Distance, m.
+    pub x: f64,
+}
+
+/// A point of `evsim delta-study --json`.
+#[derive(Debug, Serialize)]
+pub struct DeltaJson {
+    /// Backend.
+    pub solver: String,
+    /// Saturation width δ, rad/s.
+    pub delta: f64,
+    /// `"ok"` or `"failed"`.
+    pub status: &'static str,
+    /// The failure, when there was one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    /// The end of the run.
+    #[serde(rename = "final")]
+    pub final_state: FinalJson,
+    /// Net charge drawn, C.
+    #[serde(rename = "net_charge_drawn_C")]
+    pub net_charge_drawn: f64,
+    /// When ω_w entered the band |ω_w| < δ, s (null if it did not).
+    pub t_band_entry: Option<f64>,
+    /// Solver counters.
+    pub stats: StatsJson,
+    /// Wall time of the run, s.
+    pub wall_time_s: f64,
+}
+
+impl From<&crate::study::DeltaPoint> for DeltaJson {
+    fn from(p: &crate::study::DeltaPoint) -> Self {
+        DeltaJson {
+            solver: p.solver.to_string(),
+            delta: p.delta,
+            status: if p.failure.is_some() { "failed" } else { "ok" },
+            error: p.failure.clone(),
+            final_state: FinalJson {
+                v: p.final_speed,
+                x: p.distance,
+            },
+            net_charge_drawn: p.net_charge_drawn,
+            t_band_entry: p.band_entry,
+            stats: StatsJson {
+                steps: p.steps,
+                rhs_evals: p.rhs_evals,
+                jac_evals: p.jac_evals,
+            },
+            wall_time_s: p.seconds,
+        }
+    }
+}
+
+/// A δ study as CSV: one row per point, the JSON keys as the header (`final.v` flattened to
+/// `final_v`).
+pub fn write_delta_csv<W: Write>(points: &[DeltaJson], out: W) -> csv::Result<()> {
+    let mut w = csv::Writer::from_writer(out);
+    w.write_record([
+        "solver",
+        "delta",
+        "status",
+        "error",
+        "final_v",
+        "final_x",
+        "net_charge_drawn_C",
+        "t_band_entry",
+        "steps",
+        "rhs_evals",
+        "jac_evals",
+        "wall_time_s",
+    ])?;
+    for p in points {
+        w.write_record([
+            p.solver.clone(),
+            Short(p.delta).to_string(),
+            p.status.into(),
+            p.error.clone().unwrap_or_default(),
+            cell(p.final_state.v),
+            cell(p.final_state.x),
+            cell(p.net_charge_drawn),
+            p.t_band_entry.map(cell).unwrap_or_default(),
+            p.stats.steps.to_string(),
+            p.stats.rhs_evals.to_string(),
+            p.stats.jac_evals.to_string(),
+            cell(p.wall_time_s),
+        ])?;
+    }
+    w.flush()?;
+    Ok(())
 }

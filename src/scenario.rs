@@ -277,27 +277,63 @@ impl Scenario {
         }
     }
 
-    /// A built-in name, or else a TOML file path.
+    /// A built-in scenario by its name, or a TOML file by its path: `./seed`, any text with a
+    /// `/` or ending in `.toml` is a file ([`is_file_name`]), a bare name is a built-in.
     pub fn load(name_or_path: &str) -> Result<Self> {
-        if let Some(s) = Scenario::builtin(name_or_path) {
-            return Ok(s);
+        if is_file_name(name_or_path) {
+            return Scenario::from_file(Path::new(name_or_path));
         }
-        let path = Path::new(name_or_path);
-        if !path.exists() {
-            return Err(Error::UnknownScenario(quote(name_or_path)));
-        }
-        Scenario::from_file(path)
+        Scenario::builtin(name_or_path).ok_or_else(|| Error::UnknownScenario(quote(name_or_path)))
     }
 
     /// Read and validate a TOML scenario file: a regular file of at most [`MAX_FILE_BYTES`],
-    /// read through a bounded reader (a FIFO or `/dev/zero` is refused, not read).
+    /// read through a bounded reader (a FIFO or `/dev/zero` is refused, not read). Its name
+    /// is its `name` key, or else its path; a built-in's name is replaced by the path, so a
+    /// report never passes a file off as a built-in.
     pub fn from_file(path: &Path) -> Result<Self> {
         let text = read_bounded(path)?;
-        let stem = path
-            .file_stem()
-            .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
-        Scenario::parse(&text, &path.display().to_string(), &stem)
+        let shown = path.display().to_string();
+        Scenario::parse(&text, &shown, &name_from(&shown))?.not_builtin(&shown)
+    }
+
+    /// Read and validate a TOML scenario from `reader` (standard input), bounded like a file
+    /// ([`MAX_FILE_BYTES`]); `origin` names it in errors and is its name if it has no `name`
+    /// key (or a built-in's).
+    pub fn from_reader(reader: impl Read, origin: &str) -> Result<Self> {
+        let mut bytes = Vec::new();
+        reader
+            .take(MAX_FILE_BYTES + 1)
+            .read_to_end(&mut bytes)
+            .map_err(|source| Error::Io {
+                path: origin.into(),
+                source,
+            })?;
+        let refuse = |message: String| Error::ScenarioFile {
+            path: origin.into(),
+            message,
+        };
+        if bytes.len() as u64 > MAX_FILE_BYTES {
+            return Err(refuse(format!(
+                "is more than the {MAX_FILE_BYTES} bytes (16 MiB) a scenario may have"
+            )));
+        }
+        let text = String::from_utf8(bytes).map_err(|e| {
+            refuse(format!(
+                "is not UTF-8 text (invalid byte at offset {})",
+                e.utf8_error().valid_up_to()
+            ))
+        })?;
+        Scenario::parse(&text, origin, &name_from(origin))?.not_builtin(origin)
+    }
+
+    /// This scenario renamed to `origin` if it carries a built-in's name.
+    fn not_builtin(self, origin: &str) -> Result<Self> {
+        if BUILTIN_NAMES.contains(&self.name.as_str()) {
+            let name = name_from(origin);
+            self.with(|s| s.name = name)
+        } else {
+            Ok(self)
+        }
     }
 
     /// Parse and validate a TOML scenario.
@@ -572,6 +608,108 @@ pub fn sanitize(text: &str) -> String {
             }
         })
         .collect()
+}
+
+/// Whether a `--scenario` value names a file: `./seed`, anything with a `/`, anything
+/// ending in `.toml`. Any other text is a built-in's name.
+pub fn is_file_name(text: &str) -> bool {
+    text.contains('/') || text.ends_with(".toml")
+}
+
+/// A path as a scenario name: sanitised, at most [`MAX_NAME_CHARS`] characters (the end
+/// kept, which names the file).
+fn name_from(path: &str) -> String {
+    let clean = sanitize(path);
+    let n = clean.chars().count();
+    if n <= MAX_NAME_CHARS {
+        clean
+    } else {
+        std::iter::once('…')
+            .chain(clean.chars().skip(n - MAX_NAME_CHARS + 1))
+            .collect()
+    }
+}
+
+/// The most rows a profile CSV may have ([`crate::model::MAX_BREAKPOINTS`]).
+const MAX_PROFILE_ROWS: usize = crate::model::MAX_BREAKPOINTS;
+
+/// A measured stick profile from CSV text: rows `t_s,angle_deg` (seconds, degrees), with or
+/// without that header line; blank lines and lines starting with `#` are skipped. Times must
+/// be finite and increase; each error names the line. `origin` names the file in errors.
+pub fn profile_from_csv(text: &str, origin: &str) -> Result<StickProfile> {
+    let bad = |line: usize, what: String| {
+        Error::InvalidProfile(format!("{}, line {line}: {what}", quote(origin)))
+    };
+    let mut points: Vec<(f64, f64)> = Vec::new();
+    let mut seen_data = false;
+    for (k, raw) in text.lines().enumerate() {
+        let line = k + 1;
+        let row = raw.trim();
+        if row.is_empty() || row.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = row.split(',').map(str::trim).collect();
+        if !seen_data && fields.first().is_some_and(|f| f.parse::<f64>().is_err()) {
+            seen_data = true;
+            if fields != ["t_s", "angle_deg"] {
+                return Err(bad(
+                    line,
+                    format!(
+                        "header `{}` is not `t_s,angle_deg` (time in s, stick angle in degrees)",
+                        quote(row)
+                    ),
+                ));
+            }
+            continue;
+        }
+        seen_data = true;
+        if fields.len() != 2 {
+            return Err(bad(
+                line,
+                format!(
+                    "has {} fields; each row is t_s,angle_deg",
+                    fields.len()
+                ),
+            ));
+        }
+        if points.len() == MAX_PROFILE_ROWS {
+            return Err(bad(
+                line,
+                format!("more than {MAX_PROFILE_ROWS} rows, the most a drive can have"),
+            ));
+        }
+        let number = |f: &str, what: &str| -> Result<f64> {
+            match f.parse::<f64>() {
+                Ok(v) if v.is_finite() => Ok(v),
+                Ok(_) => Err(bad(line, format!("{what} {} is not finite", quote(f)))),
+                Err(_) => Err(bad(line, format!("{what} '{}' is not a number", quote(f)))),
+            }
+        };
+        let t = number(fields[0], "time")?;
+        let angle = number(fields[1], "angle")?;
+        if let Some(&(prev, _)) = points.last()
+            && t <= prev
+        {
+            return Err(bad(
+                line,
+                format!(
+                    "time {} s does not increase (the row before has {} s)",
+                    Short(t),
+                    Short(prev)
+                ),
+            ));
+        }
+        points.push((t, angle));
+    }
+    StickProfile::new(&points)
+        .map_err(|e| Error::InvalidProfile(format!("{}: {e}", quote(origin))))
+}
+
+/// [`profile_from_csv`] on a file, read like a scenario file (a regular file of at most
+/// [`MAX_FILE_BYTES`]).
+pub fn read_profile_csv(path: &Path) -> Result<StickProfile> {
+    let text = read_bounded(path)?;
+    profile_from_csv(&text, &path.display().to_string())
 }
 
 /// The start of `text`, sanitised, for an error message.

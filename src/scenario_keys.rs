@@ -107,6 +107,47 @@ pub fn unit(key: &str) -> Option<&'static str> {
     lookup(key).and_then(|(_, _, unit)| unit)
 }
 
+/// What a key means, with its unit, as `evsim scenario show` comments it.
+pub fn meaning(key: &str) -> Option<&'static str> {
+    Some(match key {
+        "name" => "name in reports",
+        "description" => "one line on what the scenario shows",
+        "battery_voltage" => "\"seed\" (e1 = q1/C_b, as printed) or \"consistent\" (q_batt/C_b)",
+        "cutoff" => "battery cut off where theta = 0 (\"zero\") or theta <= 0 (\"non-positive\")",
+        "cycles" => "the profile played back to back this many times",
+        "t_end" => "s, end of the horizon (default: the end of the repeated profile)",
+        "brake_friction" => "\"saturated\" (the case study's law) or \"stick-slip\"",
+        "current_limit" => "A, traction limit of the armature current (leave out: none)",
+        "regen_current_limit" => "A, regenerative limit of the armature current (leave out: none)",
+        "parameters.capacity_ah" => "A*h, battery capacity Q",
+        "parameters.nominal_voltage" => "V, battery voltage when full V_n",
+        "parameters.battery_resistance" => "Ohm, battery internal resistance R_b",
+        "parameters.armature_resistance" => "Ohm, motor armature resistance R_A",
+        "parameters.torque_constant" => "N*m/A, motor constant alpha (= V*s/rad)",
+        "parameters.viscous_friction" => "N*m*s, viscous friction b of each axle",
+        "parameters.mass" => "kg, vehicle mass M",
+        "parameters.tire_radius" => "m, tire radius r_t",
+        "parameters.ratio_min" => "1, smallest CVT ratio m_min (wheel speed / motor speed)",
+        "parameters.ratio_max" => "1, largest CVT ratio m_max",
+        "parameters.brake_torque" => "N*m, brake torque T_b outside the saturation band",
+        "parameters.delta" => "rad/s, saturation width delta of the brake law in wheel speed",
+        "profile.points" => "[t (s), stick angle theta (deg, -45 to 45)] rows, times increasing",
+        "road_load.rolling_coefficient" => "1, rolling resistance C_rr",
+        "road_load.drag_area" => "m^2, drag area C_d*A",
+        "road_load.air_density" => "kg/m^3, air density rho",
+        "road_load.grade" => "rad, road angle, positive uphill",
+        "road_load.rolling_delta" => "m/s, smoothing width of rolling resistance around v = 0",
+        "road_load.gravity" => "m/s^2, g",
+        "battery.model" => "\"capacitor\" (the case study's C element) or \"thevenin\"",
+        "battery.ocv" => "a built-in OCV table's name, or [[soc, volts], ...] rows",
+        "battery.interpolation" => "\"linear\" or \"pchip\" between the OCV rows",
+        "battery.r0" => "Ohm, series resistance R0 (default: battery_resistance)",
+        "battery.rc" => "[[R (Ohm), C (F)], ...] RC pairs, one or two",
+        "battery.initial_soc" => "1, state of charge at t = 0",
+        _ => return None,
+    })
+}
+
 /// An unknown key: the error names it and lists the valid ones.
 fn unknown_key(key: &str) -> Error {
     unknown_key_among(key, &[])
@@ -319,6 +360,16 @@ mod tests {
         let mut listed: Vec<String> = valid_keys().map(String::from).collect();
         listed.sort();
         assert_eq!(found, listed);
+    }
+
+    #[test]
+    fn every_key_has_a_meaning_that_names_its_unit() {
+        for key in valid_keys() {
+            let m = meaning(key).unwrap_or_else(|| panic!("{key} has no meaning"));
+            if let Some(u) = unit(key) {
+                assert!(m.starts_with(&format!("{u},")), "{key}: {m} should start with {u}");
+            }
+        }
     }
 
     #[test]

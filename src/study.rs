@@ -42,6 +42,11 @@ pub struct StudyOptions {
     pub output_step: f64,
     /// Most trajectory rows of each run ([`SimOptions::max_rows`]).
     pub max_rows: Option<u64>,
+    /// Absolute tolerance of the studied runs (default: each run's rtol x 1 unit); the
+    /// reference keeps its own.
+    pub atol: Option<f64>,
+    /// Most internal steps of each run, the reference's included ([`SimOptions::max_steps`]).
+    pub max_steps: Option<u64>,
 }
 
 impl Default for StudyOptions {
@@ -57,6 +62,8 @@ impl Default for StudyOptions {
             jacobian: JacobianSource::Analytic,
             output_step: 0.1,
             max_rows: SimOptions::default().max_rows,
+            atol: None,
+            max_steps: SimOptions::default().max_steps,
         }
     }
 }
@@ -230,6 +237,8 @@ pub fn run_study(
         },
         output_step: options.output_step,
         max_rows: options.max_rows,
+        atol: options.atol,
+        max_steps: options.max_steps,
         ..SimOptions::default()
     };
     let reference = simulate(
@@ -237,6 +246,7 @@ pub fn run_study(
         &SimOptions {
             solver: reference_solver,
             rtol: options.reference_rtol,
+            atol: None,
             ..base.clone()
         },
     )

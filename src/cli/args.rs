@@ -155,20 +155,46 @@ pub enum Command {
 pub enum ScenarioCommand {
     /// List the built-in scenarios.
     List,
-    /// Print a scenario as a TOML file that --scenario FILE accepts back.
-    Show {
-        /// Built-in name or TOML file.
-        #[arg(default_value = "seed")]
-        name: String,
-    },
+    /// Print a scenario (with --set, --profile and the flags applied) as a TOML file that
+    /// --scenario FILE accepts back, each key with its unit and meaning.
+    #[command(allow_negative_numbers = true)]
+    Show(ShowArgs),
 }
 
-/// Which drive, and changes to it.
+/// How `--scenario` is read, for every command's --help.
+pub const SCENARIO_HELP: &str = "Built-in scenario (seed, full-stop, realistic), a TOML file, or - for TOML on stdin. \
+A bare name is always a built-in; ./NAME, any path with a '/' and any name ending in .toml is always a file. \
+A file scenario is named by its `name` key, or else by its path.";
+
+#[derive(Debug, Args)]
+pub struct ShowArgs {
+    #[arg(default_value = "seed", value_name = "NAME|FILE|-", long_help = SCENARIO_HELP)]
+    pub name: String,
+    #[command(flatten)]
+    pub changes: ScenarioChanges,
+}
+
+/// Which drive, and changes to it (applied in this order: --profile, --set, the flags).
 #[derive(Debug, Clone, Args)]
 pub struct ScenarioArgs {
-    /// Built-in scenario (seed, full-stop) or a TOML scenario file.
-    #[arg(long, default_value = "seed", value_name = "NAME|FILE")]
+    #[arg(long, default_value = "seed", value_name = "NAME|FILE|-", long_help = SCENARIO_HELP)]
     pub scenario: String,
+    #[command(flatten)]
+    pub changes: ScenarioChanges,
+}
+
+/// Changes to a scenario, from the command line.
+#[derive(Debug, Clone, Default, Args)]
+pub struct ScenarioChanges {
+    /// Set any scenario key, as in a scenario file: parameters.mass=250, cutoff=non-positive,
+    /// battery.model=thevenin, profile.points=[[0,0],[10,45]] (repeatable; `evsim scenario
+    /// show` lists the keys with their units).
+    #[arg(long = "set", value_name = "KEY=VALUE", action = clap::ArgAction::Append)]
+    pub set: Vec<String>,
+    /// A measured stick profile: CSV rows t_s,angle_deg (seconds, degrees), with or without
+    /// that header line; replaces the scenario's profile.
+    #[arg(long, value_name = "FILE.csv")]
+    pub profile: Option<PathBuf>,
     /// Override the brake model's saturation width δ, rad/s (> 0).
     #[arg(long, allow_hyphen_values = true, value_parser = positive, value_name = "D")]
     pub delta: Option<f64>,
@@ -226,9 +252,13 @@ pub struct SimulateArgs {
     pub scenario: ScenarioArgs,
     #[command(flatten)]
     pub solver: SolverArgs,
-    /// Write the trajectory (one row per sample, every output, units in the header).
-    #[arg(long, value_name = "FILE")]
+    /// Write the trajectory (one row per sample, units in the header, after a `#` block with
+    /// the version, scenario, solver and sign conventions; - for stdout).
+    #[arg(long, value_name = "FILE|-")]
     pub csv: Option<PathBuf>,
+    /// The CSV's columns, in this order (names without units: t,speed,battery_current,kind).
+    #[arg(long, value_delimiter = ',', value_name = "A,B,...")]
+    pub columns: Option<Vec<String>>,
     /// Draw the case study's figures into one SVG file.
     #[arg(long, value_name = "FILE.svg")]
     pub plot: Option<PathBuf>,
@@ -256,6 +286,13 @@ pub struct StudyArgs {
     /// Timed runs per point; the median time is reported.
     #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000), value_name = "N")]
     pub repeats: u32,
+    /// Absolute tolerance of every studied run, each state in its SI unit (default: rtol x
+    /// 1 unit); the reference keeps its own.
+    #[arg(long, allow_hyphen_values = true, value_parser = positive, value_name = "A")]
+    pub atol: Option<f64>,
+    /// Most internal steps of each run, the reference's included (at most 1e9).
+    #[arg(long, allow_hyphen_values = true, value_parser = budget, default_value_t = evsim::sim::DEFAULT_MAX_STEPS, value_name = "N")]
+    pub max_steps: u64,
     /// Backend of the reference run (default: the other one).
     #[arg(long, value_enum)]
     pub reference_solver: Option<Solver>,
@@ -272,8 +309,8 @@ pub struct StudyArgs {
     /// the study (at most 1e9).
     #[arg(long, allow_hyphen_values = true, value_parser = budget, default_value_t = DEFAULT_MAX_ROWS, value_name = "N")]
     pub max_rows: u64,
-    /// Write the points as CSV.
-    #[arg(long, value_name = "FILE")]
+    /// Write the points as CSV (- for stdout).
+    #[arg(long, value_name = "FILE|-")]
     pub csv: Option<PathBuf>,
     /// Draw the work-precision diagram (error against time, log-log) as SVG.
     #[arg(long, value_name = "FILE.svg")]
@@ -301,19 +338,75 @@ pub struct EventsArgs {
     pub json: bool,
 }
 
+/// How compare's runs are given, for its --help.
+const COMPARE_HELP: &str = "Each run is a scenario with its settings. Give them as\n  \
+--scenario A --scenario B          (each with the shared flags), and/or\n  \
+--solvers cvode,rk45 --rtols 1e-6,1e-9   (every scenario with every solver and rtol), and/or\n  \
+--run 'seed --rtol 1e-6' --run 'full-stop --solver rk45 --set parameters.mass=250'\n\
+A --run is a scenario followed by its own flags (--solver, --rtol, --atol, --jacobian, --set, \
+--profile, --delta, --battery-voltage, --cutoff, --cycles), which override the shared ones; \
+quote values with spaces. With no --scenario and no --run, the scenario is seed. \
+The table shows the summary figures of every run and their differences against the first run.";
+
 #[derive(Debug, Args)]
+#[command(after_long_help = COMPARE_HELP)]
 pub struct CompareArgs {
-    /// Scenarios to compare: built-in names or TOML files (two or more).
-    #[arg(long = "scenario", value_name = "NAME|FILE", num_args = 1.., required = true)]
+    /// Scenarios to compare (repeatable): built-in names, TOML files or - (see simulate --help).
+    #[arg(long = "scenario", value_name = "NAME|FILE|-", action = clap::ArgAction::Append)]
     pub scenarios: Vec<String>,
+    /// A run with its own flags, e.g. 'seed --rtol 1e-6 --set parameters.mass=250' (repeatable).
+    #[arg(long = "run", value_name = "'SCENARIO FLAGS...'", allow_hyphen_values = true, action = clap::ArgAction::Append)]
+    pub runs: Vec<String>,
+    /// Run each scenario with each of these solvers (default: --solver).
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub solvers: Vec<Solver>,
+    /// Run each scenario at each of these relative tolerances (default: --rtol).
+    #[arg(long, allow_hyphen_values = true, value_delimiter = ',', value_parser = unit_interval, value_name = "R,R,...")]
+    pub rtols: Vec<f64>,
+    #[command(flatten)]
+    pub changes: ScenarioChanges,
     #[command(flatten)]
     pub solver: SolverArgs,
     /// Draw all runs overlaid into one SVG figure.
     #[arg(long, value_name = "FILE.svg")]
     pub plot: Option<PathBuf>,
+    /// Write one row per run (its figures and their differences against the first) as CSV (- for stdout).
+    #[arg(long, value_name = "FILE|-")]
+    pub csv: Option<PathBuf>,
     /// Print the comparison as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// One `--run` of compare: a scenario and its own flags, each overriding compare's.
+#[derive(Debug, Parser)]
+#[command(name = "--run", no_binary_name = true, allow_negative_numbers = true, disable_help_flag = true)]
+pub struct RunSpec {
+    /// The scenario.
+    #[arg(value_name = "SCENARIO")]
+    pub scenario: Option<String>,
+    #[arg(long = "scenario", value_name = "NAME|FILE|-")]
+    pub scenario_flag: Option<String>,
+    #[arg(long = "set", value_name = "KEY=VALUE", action = clap::ArgAction::Append)]
+    pub set: Vec<String>,
+    #[arg(long, value_name = "FILE.csv")]
+    pub profile: Option<PathBuf>,
+    #[arg(long, allow_hyphen_values = true, value_parser = positive)]
+    pub delta: Option<f64>,
+    #[arg(long, value_enum)]
+    pub battery_voltage: Option<BatteryVoltage>,
+    #[arg(long, value_enum)]
+    pub cutoff: Option<Cutoff>,
+    #[arg(long, allow_hyphen_values = true, value_parser = cycles)]
+    pub cycles: Option<u32>,
+    #[arg(long, value_enum)]
+    pub solver: Option<Solver>,
+    #[arg(long, allow_hyphen_values = true, value_parser = unit_interval)]
+    pub rtol: Option<f64>,
+    #[arg(long, allow_hyphen_values = true, value_parser = positive)]
+    pub atol: Option<f64>,
+    #[arg(long, value_enum)]
+    pub jacobian: Option<Jacobian>,
 }
 
 #[derive(Debug, Args)]
@@ -332,6 +425,9 @@ pub struct DeltaStudyArgs {
     /// Draw solver cost against δ (log-log) as SVG.
     #[arg(long, value_name = "FILE.svg")]
     pub plot: Option<PathBuf>,
+    /// Write the points as CSV (- for stdout).
+    #[arg(long, value_name = "FILE|-")]
+    pub csv: Option<PathBuf>,
     /// Print as JSON.
     #[arg(long)]
     pub json: bool,
@@ -348,7 +444,7 @@ fn number(s: &str) -> Result<f64, String> {
     Ok(v)
 }
 
-fn unit_interval(s: &str) -> Result<f64, String> {
+pub fn unit_interval(s: &str) -> Result<f64, String> {
     let v = number(s)?;
     if v > 0.0 && v < 1.0 {
         Ok(v)

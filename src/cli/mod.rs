@@ -7,6 +7,8 @@
 //! closed stdout pipe is not an error (see [`output`]).
 
 pub mod args;
+mod compare;
+mod input;
 pub mod output;
 #[cfg(feature = "sweep")]
 pub mod sweep;
@@ -21,10 +23,11 @@ use evsim::sim::{CvodeSettings, SimError, SimOptions, Simulation, SolverKind, si
 use evsim::study::{self, StudyOptions};
 
 use args::{
-    Command, CompareArgs, DeltaStudyArgs, EventsArgs, ScenarioArgs, ScenarioCommand, SimulateArgs,
-    SolverArgs, StudyArgs,
+    Command, DeltaStudyArgs, EventsArgs, ScenarioArgs, ScenarioCommand, SimulateArgs, SolverArgs,
+    StudyArgs,
 };
-use output::{Output, check_distinct, emit};
+use input::{Loaded, Stdin};
+use output::{Output, check_distinct, emit, emit_with};
 
 /// A failed command: its exit code and its one-line message.
 #[derive(Debug)]
@@ -58,7 +61,7 @@ pub fn run(command: Command) -> CliResult {
         Command::Simulate(a) => simulate_cmd(a),
         Command::Study(a) => study_cmd(a),
         Command::Events(a) => events_cmd(a),
-        Command::Compare(a) => compare_cmd(a),
+        Command::Compare(a) => compare::compare_cmd(a),
         Command::DeltaStudy(a) => delta_cmd(a),
         #[cfg(feature = "sweep")]
         Command::Sweep(a) => sweep::sweep_cmd(a),
@@ -73,39 +76,48 @@ pub fn run(command: Command) -> CliResult {
             }
             emit(&text)
         }
-        Command::Scenario(ScenarioCommand::Show { name }) => {
-            emit(&Scenario::load(&name)?.to_toml())
+        Command::Scenario(ScenarioCommand::Show(a)) => {
+            let loaded = input::load(&a.name, &a.changes, &mut Stdin::default())?;
+            emit(&annotated_toml(&loaded))
         }
     }
 }
 
-/// The file behind a `--scenario` value, if it is not a built-in name.
-fn scenario_file(name: &str) -> Option<PathBuf> {
-    Scenario::builtin(name)
-        .is_none()
-        .then(|| PathBuf::from(name))
+/// A scenario's TOML form with each key's unit and meaning as a comment after it (and the
+/// overrides that made it in a comment at the top).
+fn annotated_toml(loaded: &Loaded) -> String {
+    let mut text = String::new();
+    if !loaded.overrides.is_empty() {
+        text.push_str(&format!(
+            "# with {}\n",
+            evsim::scenario::sanitize(&loaded.overrides.join(", "))
+        ));
+    }
+    let mut section = String::new();
+    for line in loaded.scenario.to_toml().lines() {
+        if let Some(name) = line.strip_prefix('[').and_then(|l| l.strip_suffix(']')) {
+            section = format!("{name}.");
+            text.push_str(line);
+            text.push('\n');
+            continue;
+        }
+        let key = line.split_once(" = ").map(|(k, _)| format!("{section}{k}"));
+        match key.as_deref().and_then(evsim::scenario_keys::meaning) {
+            Some(m) => text.push_str(&format!("{line:<32} # {m}\n")),
+            None => {
+                text.push_str(line);
+                text.push('\n');
+            }
+        }
+    }
+    text
 }
 
-fn load_scenario(a: &ScenarioArgs) -> Result<Scenario, Failure> {
-    let loaded = Scenario::load(&a.scenario)?;
-    let s = loaded.with(|s| {
-        if let Some(d) = a.delta {
-            s.params.delta = d;
-        }
-        if let Some(v) = a.battery_voltage {
-            s.variants.battery_voltage = v.into();
-        }
-        if let Some(c) = a.cutoff {
-            s.variants.cutoff = c.into();
-        }
-        if let Some(n) = a.cycles {
-            s.cycles = n;
-        }
-    })?;
-    Ok(s)
+fn load_scenario(a: &ScenarioArgs) -> Result<Loaded, Failure> {
+    input::load(&a.scenario, &a.changes, &mut Stdin::default())
 }
 
-fn sim_options(a: &SolverArgs) -> Result<SimOptions, Failure> {
+pub(crate) fn sim_options(a: &SolverArgs) -> Result<SimOptions, Failure> {
     let solver = SolverKind::from(a.solver);
     if a.jacobian.is_some() && solver != SolverKind::Cvode {
         return Err(Failure::input("--jacobian applies to --solver cvode only"));
@@ -130,27 +142,52 @@ fn sim_options(a: &SolverArgs) -> Result<SimOptions, Failure> {
 
 /// Check the optional output files of a command: each writable, none the same file as a
 /// scenario or as another output.
-fn prepare_outputs(
+pub(crate) fn prepare_outputs(
     requested: &[(&'static str, Option<&Path>)],
-    scenarios: &[&str],
+    inputs: &[PathBuf],
 ) -> Result<Vec<Option<Output>>, Failure> {
+    // `-` is stdout: nothing to prepare.
     let prepared: Vec<Option<Output>> = requested
         .iter()
-        .map(|(_, p)| p.map(Output::prepare).transpose())
+        .map(|(_, p)| p.filter(|p| !is_stdout(p)).map(Output::prepare).transpose())
         .collect::<Result<_, _>>()?;
     let named: Vec<(&str, &Output)> = requested
         .iter()
         .zip(&prepared)
         .filter_map(|((flag, _), o)| o.as_ref().map(|o| (*flag, o)))
         .collect();
-    let inputs: Vec<PathBuf> = scenarios.iter().filter_map(|s| scenario_file(s)).collect();
-    check_distinct(&named, &inputs)?;
+    check_distinct(&named, inputs)?;
     Ok(prepared)
+}
+
+/// Whether an output path is `-`, stdout.
+fn is_stdout(path: &Path) -> bool {
+    path.as_os_str() == "-"
+}
+
+/// At most one output on stdout: `--csv -` and `--json` (or the text that stdout would
+/// otherwise carry) cannot share it.
+pub(crate) fn stdout_csv(csv: Option<&Path>, json: bool) -> Result<bool, Failure> {
+    let to_stdout = csv.is_some_and(is_stdout);
+    if to_stdout && json {
+        return Err(Failure::input(
+            "--csv - and --json both write to stdout; give --csv a file",
+        ));
+    }
+    Ok(to_stdout)
+}
+
+/// A csv writer's error as the I/O error it wraps (so a closed stdout pipe is recognised).
+pub(crate) fn csv_io(e: csv::Error) -> std::io::Error {
+    match e.into_kind() {
+        csv::ErrorKind::Io(e) => e,
+        other => std::io::Error::other(format!("{other:?}")),
+    }
 }
 
 /// A solver failure: exit code 1 (2 if the solver rejected an option), with the time reached
 /// and the files the partial trajectory went to.
-fn solver_failure(error: &Error, reached: Option<f64>, saved: &[PathBuf]) -> Failure {
+pub(crate) fn solver_failure(error: &Error, reached: Option<f64>, saved: &[PathBuf]) -> Failure {
     let text = error.to_string();
     // Most failures say where they happened; the others get the time reached.
     let reached = match reached {
@@ -198,27 +235,47 @@ fn run_keeping_partial(
 }
 
 /// A failure of evsim's own output (plot, JSON): exit code 1.
-fn internal(e: impl std::fmt::Display) -> Failure {
+pub(crate) fn internal(e: impl std::fmt::Display) -> Failure {
     Failure {
         code: 1,
         message: e.to_string(),
     }
 }
 
-fn json(value: &impl serde::Serialize) -> Result<String, Failure> {
+pub(crate) fn json(value: &impl serde::Serialize) -> Result<String, Failure> {
     let mut text = serde_json::to_string_pretty(value).map_err(internal)?;
     text.push('\n');
     Ok(text)
 }
 
+/// The title of a run's figure: the scenario, every override, the solver and tolerance.
+fn run_title(loaded: &Loaded, sim: &Simulation) -> String {
+    format!(
+        "evsim: scenario '{}', {} at rtol {:e}",
+        loaded.described(),
+        sim.solver,
+        sim.rtol
+    )
+}
+
 fn simulate_cmd(a: SimulateArgs) -> CliResult {
-    let scenario = load_scenario(&a.scenario)?;
+    let loaded = load_scenario(&a.scenario)?;
+    let scenario = &loaded.scenario;
     let options = sim_options(&a.solver)?;
+    let csv_to_stdout = stdout_csv(a.csv.as_deref(), a.json)?;
+    let on = evsim::model::ElementsOn::from(&scenario.elements);
+    let columns = match &a.columns {
+        None => None,
+        Some(_) if a.csv.is_none() => {
+            return Err(Failure::input("--columns chooses the CSV's columns; give --csv too"));
+        }
+        Some(names) => Some(report::select_columns(on, names).map_err(Failure::input)?),
+    };
     let outputs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
-        &[&a.scenario.scenario],
+        &loaded.inputs,
     )?;
-    let (sim, error) = run_keeping_partial(&scenario, &options)?;
+    let (sim, error) = run_keeping_partial(scenario, &options)?;
     // A partial run goes beside the requested files, which keep what they had.
     let destination = |o: &Output| {
         if error.is_some() {
@@ -227,28 +284,43 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
             Ok(o.clone())
         }
     };
+    let provenance = report::Provenance {
+        command: "evsim simulate".into(),
+        overrides: loaded.overrides.clone(),
+    };
+    let write_csv = |w: &mut dyn std::io::Write| {
+        report::write_csv_documented(&sim, &provenance, columns.as_deref(), w).map_err(csv_io)
+    };
     let mut saved = Vec::new();
     if let Some(out) = &outputs[0] {
         let dest = destination(out)?;
-        dest.write(|w| report::write_csv(&sim, w).map_err(std::io::Error::other))?;
+        dest.write(write_csv)?;
         saved.push(dest.shown().to_path_buf());
     }
     if let Some(out) = &outputs[1] {
         let dest = destination(out)?;
-        let title = format!(
-            "evsim: scenario '{}', {} at rtol {:e}",
-            scenario.name, sim.solver, sim.rtol
-        );
-        let svg = evsim::plot::time_histories_svg(&title, &[(scenario.name.as_str(), &sim)])
-            .map_err(internal)?;
+        let svg = evsim::plot::time_histories_svg(
+            &run_title(&loaded, &sim),
+            &[(scenario.name.as_str(), &sim)],
+        )
+        .map_err(internal)?;
         dest.write_str(&svg)?;
         saved.push(dest.shown().to_path_buf());
     }
-    if a.json {
+    if csv_to_stdout {
+        // Stdout carries the CSV alone.
+        emit_with(write_csv)?;
+    } else if a.json {
         let summary = Summary::new(&sim, error.as_ref().map(|e| e.to_string()));
         emit(&json(&summary)?)?;
     } else {
-        emit(&report::human_summary(&scenario, &sim))?;
+        let mut text = report::human_summary(scenario, &sim);
+        if !loaded.overrides.is_empty() {
+            // Right after the heading line.
+            let at = text.find('\n').map_or(text.len(), |i| i + 1);
+            text.insert_str(at, &format!("  {:<22}{}\n", "changes", loaded.overrides.join(", ")));
+        }
+        emit(&text)?;
     }
     match error {
         None => Ok(()),
@@ -257,12 +329,11 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
 }
 
 fn events_cmd(a: EventsArgs) -> CliResult {
-    let scenario = load_scenario(&a.scenario)?;
+    let loaded = load_scenario(&a.scenario)?;
     let options = sim_options(&a.solver)?;
-    let (sim, error) = run_keeping_partial(&scenario, &options)?;
+    let (sim, error) = run_keeping_partial(&loaded.scenario, &options)?;
     if a.json {
-        let events = Summary::new(&sim, None).events;
-        emit(&json(&events)?)?;
+        emit(&json(&report::event_records(&sim))?)?;
     } else {
         emit(&report::event_table(&sim))?;
     }
@@ -277,7 +348,7 @@ const MAX_DELTAS: usize = 100;
 
 /// Every solver of `--solvers` in this build, and each named once (a repeat would only
 /// repeat the work).
-fn require_available(solvers: &[args::Solver]) -> CliResult {
+pub(crate) fn require_available(solvers: &[args::Solver]) -> CliResult {
     for (k, s) in solvers.iter().enumerate() {
         if !s.available() {
             return Err(Failure::input(format!(
@@ -313,7 +384,9 @@ fn failed_points<'a>(
 }
 
 fn study_cmd(a: StudyArgs) -> CliResult {
-    let scenario = load_scenario(&a.scenario)?;
+    let loaded = load_scenario(&a.scenario)?;
+    let scenario = &loaded.scenario;
+    let csv_to_stdout = stdout_csv(a.csv.as_deref(), a.json)?;
     require_available(&a.solvers)?;
     let options = StudyOptions {
         solvers: a.solvers.iter().map(|&s| s.into()).collect(),
@@ -326,6 +399,8 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         jacobian: a.jacobian.into(),
         output_step: a.output_step,
         max_rows: Some(a.max_rows),
+        atol: a.atol,
+        max_steps: Some(a.max_steps),
     };
     options.validate()?;
     if !options.reference().available() {
@@ -335,7 +410,7 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         )));
     }
     // The reference and one run are held at a time.
-    let rows = evsim::sim::estimated_rows(&scenario, options.output_step)?;
+    let rows = evsim::sim::estimated_rows(scenario, options.output_step)?;
     evsim::sim::check_rows(2.0 * rows, Some(a.max_rows), || {
         format!(
             "the reference and one run at an output step of {} s",
@@ -344,7 +419,7 @@ fn study_cmd(a: StudyArgs) -> CliResult {
     })?;
     let outputs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
-        &[&a.scenario.scenario],
+        &loaded.inputs,
     )?;
     let total =
         (options.solvers.len() * options.tolerances().len()) as u64 * u64::from(options.repeats);
@@ -359,7 +434,7 @@ fn study_cmd(a: StudyArgs) -> CliResult {
     } else {
         None
     };
-    let result = study::run_study(&scenario, &options, |done, _| {
+    let result = study::run_study(scenario, &options, |done, _| {
         if let Some(b) = &bar {
             b.set_position(done);
         }
@@ -369,12 +444,12 @@ fn study_cmd(a: StudyArgs) -> CliResult {
     }
     let study = result?;
     if let Some(out) = &outputs[0] {
-        out.write(|w| study.write_csv(w).map_err(std::io::Error::other))?;
+        out.write(|w| study.write_csv(w).map_err(csv_io))?;
     }
     if let Some(out) = &outputs[1] {
         let title = format!(
             "work-precision on '{}' (reference: {} at rtol {:e})",
-            study.scenario, study.reference_solver, study.reference_rtol
+            loaded.described(), study.reference_solver, study.reference_rtol
         );
         let svg = evsim::plot::log_log_svg(
             &title,
@@ -385,8 +460,10 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         .map_err(internal)?;
         out.write_str(&svg)?;
     }
-    if a.json {
-        emit(&json(&study)?)?;
+    if csv_to_stdout {
+        emit_with(|w| study.write_csv(w).map_err(csv_io))?;
+    } else if a.json {
+        emit(&json(&report::StudyJson::new(&study, options.atol))?)?;
     } else {
         emit(&study.table())?;
     }
@@ -401,110 +478,17 @@ fn study_cmd(a: StudyArgs) -> CliResult {
     )
 }
 
-fn compare_cmd(a: CompareArgs) -> CliResult {
-    if a.scenarios.len() < 2 {
-        return Err(Failure::input("compare needs two or more --scenario"));
-    }
-    let options = sim_options(&a.solver)?;
-    let scenarios: Vec<Scenario> = a
-        .scenarios
-        .iter()
-        .map(|s| Scenario::load(s))
-        .collect::<Result<_, _>>()?;
-    // All runs are held at once.
-    let mut rows = 0.0;
-    for s in &scenarios {
-        rows += evsim::sim::estimated_rows(s, options.output_step)?;
-    }
-    evsim::sim::check_rows(rows, options.max_rows, || {
-        format!(
-            "{} runs compared at an output step of {} s",
-            scenarios.len(),
-            Short(options.output_step)
-        )
-    })?;
-    let names: Vec<&str> = a.scenarios.iter().map(String::as_str).collect();
-    let outputs = prepare_outputs(&[("--plot", a.plot.as_deref())], &names)?;
-    let mut runs = Vec::new();
-    for s in &scenarios {
-        runs.push(simulate(s, &options).map_err(|e| {
-            let reached = e.partial.as_ref().and_then(|p| p.last()).map(|x| x.out.t);
-            solver_failure(&e.error, reached, &[])
-        })?);
-    }
-    if let Some(out) = &outputs[0] {
-        let labelled: Vec<(&str, &Simulation)> = scenarios
-            .iter()
-            .map(|s| s.name.as_str())
-            .zip(runs.iter())
-            .collect();
-        let shown: Vec<String> = a
-            .scenarios
-            .iter()
-            .map(|s| evsim::scenario::sanitize(s))
-            .collect();
-        let title = format!(
-            "evsim: {} compared, {} at rtol {:e}",
-            shown.join(" vs "),
-            options.solver,
-            options.rtol
-        );
-        let svg = evsim::plot::time_histories_svg(&title, &labelled).map_err(internal)?;
-        out.write_str(&svg)?;
-    }
-    let summaries: Vec<Summary> = runs.iter().map(|r| Summary::new(r, None)).collect();
-    if a.json {
-        return emit(&json(&summaries)?);
-    }
-    type Row = (&'static str, fn(&Summary) -> String);
-    let rows: [Row; 10] = [
-        ("top speed [m/s]", |s| report::fixed(s.v_max, 4)),
-        ("final speed [m/s]", |s| report::fixed(s.final_state.v, 6)),
-        ("distance [m]", |s| report::fixed(s.final_state.x, 3)),
-        ("charge drawn [C]", |s| report::fixed(s.charge_drawn, 3)),
-        ("charge regenerated [C]", |s| {
-            report::fixed(s.charge_regenerated, 3)
-        }),
-        ("net charge drawn [C]", |s| {
-            report::fixed(s.net_charge_drawn, 3)
-        }),
-        ("battery energy [J]", |s| report::fixed(s.energy_battery, 2)),
-        ("peak current [A]", |s| {
-            report::fixed(s.peak_motor_current, 3)
-        }),
-        ("band entries", |s| {
-            s.events
-                .iter()
-                .filter(|e| e.kind == evsim::sim::EventKind::BandEntry)
-                .count()
-                .to_string()
-        }),
-        ("steps / RHS evals", |s| {
-            format!("{} / {}", s.stats.steps, s.stats.rhs_evals)
-        }),
-    ];
-    let mut text = format!("{:<24}", "");
-    for s in &summaries {
-        text.push_str(&format!("{:>20}", s.scenario));
-    }
-    text.push('\n');
-    for (name, get) in rows {
-        text.push_str(&format!("{name:<24}"));
-        for s in &summaries {
-            text.push_str(&format!("{:>20}", get(s)));
-        }
-        text.push('\n');
-    }
-    emit(&text)
-}
-
 fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
-    if a.scenario.delta.is_some() {
+    if a.scenario.changes.delta.is_some()
+        || a.scenario.changes.set.iter().any(|s| s.trim_start().starts_with("parameters.delta"))
+    {
         return Err(Failure::input(
             "--delta does not apply to delta-study, which runs every δ of --deltas",
         ));
     }
-    let scenario = load_scenario(&a.scenario)?;
+    let loaded = load_scenario(&a.scenario)?;
+    let scenario = &loaded.scenario;
+    let csv_to_stdout = stdout_csv(a.csv.as_deref(), a.json)?;
     require_available(&a.solvers)?;
     if a.deltas.len() > MAX_DELTAS {
         return Err(Failure::input(format!(
@@ -516,9 +500,12 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
     for &d in &a.deltas {
         scenario.with(|s| s.params.delta = d)?;
     }
-    let outputs = prepare_outputs(&[("--plot", a.plot.as_deref())], &[&a.scenario.scenario])?;
+    let outputs = prepare_outputs(
+        &[("--plot", a.plot.as_deref()), ("--csv", a.csv.as_deref())],
+        &loaded.inputs,
+    )?;
     let solvers: Vec<SolverKind> = a.solvers.iter().map(|&s| s.into()).collect();
-    let points = study::delta_study(&scenario, &a.deltas, &solvers, a.rtol)?;
+    let points = study::delta_study(scenario, &a.deltas, &solvers, a.rtol)?;
     if let Some(out) = &outputs[0] {
         let series: Vec<evsim::plot::Series> = a
             .solvers
@@ -536,16 +523,22 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
             .collect();
         let title = format!(
             "solver cost against the saturation width, '{}' at rtol {:e}",
-            scenario.name, a.rtol
+            loaded.described(), a.rtol
         );
         let svg = evsim::plot::log_log_svg(&title, "delta [rad/s]", "RHS evaluations", &series)
             .map_err(internal)?;
         out.write_str(&svg)?;
     }
-    if a.json {
-        emit(&json(&points)?)?;
+    let records: Vec<report::DeltaJson> = points.iter().map(report::DeltaJson::from).collect();
+    if let Some(out) = &outputs[1] {
+        out.write(|w| report::write_delta_csv(&records, w).map_err(csv_io))?;
+    }
+    if csv_to_stdout {
+        emit_with(|w| report::write_delta_csv(&records, w).map_err(csv_io))?;
+    } else if a.json {
+        emit(&json(&records)?)?;
     } else {
-        emit(&study::delta_table(&scenario.name, a.rtol, &points))?;
+        emit(&study::delta_table(&loaded.described(), a.rtol, &points))?;
     }
     failed_points(
         "delta-study",
