@@ -200,7 +200,9 @@ fn convention(name: &str) -> &'static str {
         "charge_drawn" | "charge_regenerated" => ">= 0, non-decreasing",
         "energy_battery" => "positive when the battery has lost energy overall",
         "charging" => "1 while the battery is charging (i < 0)",
-        "kind" => "grid, start, end, before/after (the two sides of a segment boundary), event, failure",
+        "kind" => {
+            "grid, start, end, before/after (the two sides of a segment boundary), event, failure"
+        }
         "road_load_force" => "positive against forward motion",
         "current_limit_state" => "+1 at the traction limit, -1 at the regenerative one, 0 below",
         "converter_ratio" => "i_b / i_a (1 below the limits)",
@@ -218,11 +220,17 @@ enum CsvColumn {
 }
 
 fn csv_columns(on: crate::model::ElementsOn) -> Vec<(&'static str, CsvColumn)> {
-    let mut cols: Vec<(&'static str, CsvColumn)> =
-        COLUMNS.iter().map(|c| (c.0, CsvColumn::Number(*c))).collect();
+    let mut cols: Vec<(&'static str, CsvColumn)> = COLUMNS
+        .iter()
+        .map(|c| (c.0, CsvColumn::Number(*c)))
+        .collect();
     cols.push(("charging [bool]", CsvColumn::Charging));
     cols.push(("kind", CsvColumn::Kind));
-    cols.extend(element_columns(on).into_iter().map(|c| (c.0, CsvColumn::Number(c))));
+    cols.extend(
+        element_columns(on)
+            .into_iter()
+            .map(|c| (c.0, CsvColumn::Number(c))),
+    );
     cols
 }
 
@@ -657,16 +665,32 @@ fn edge_label(kind: EventKind, edge: Option<crate::model::BandEdge>) -> &'static
     let up = edge == crate::model::BandEdge::Upper;
     match kind {
         EventKind::CurrentLimitEntry | EventKind::CurrentLimitExit => {
-            if up { "+limit" } else { "-limit" }
+            if up {
+                "+limit"
+            } else {
+                "-limit"
+            }
         }
         EventKind::WheelReversed | EventKind::WheelReleased => {
-            if up { "fwd" } else { "back" }
+            if up {
+                "fwd"
+            } else {
+                "back"
+            }
         }
         EventKind::RollingBandEntry | EventKind::RollingBandExit => {
-            if up { "+dv" } else { "-dv" }
+            if up {
+                "+dv"
+            } else {
+                "-dv"
+            }
         }
         _ => {
-            if up { "+delta" } else { "-delta" }
+            if up {
+                "+delta"
+            } else {
+                "-delta"
+            }
         }
     }
 }

@@ -666,10 +666,7 @@ pub fn profile_from_csv(text: &str, origin: &str) -> Result<StickProfile> {
         if fields.len() != 2 {
             return Err(bad(
                 line,
-                format!(
-                    "has {} fields; each row is t_s,angle_deg",
-                    fields.len()
-                ),
+                format!("has {} fields; each row is t_s,angle_deg", fields.len()),
             ));
         }
         if points.len() == MAX_PROFILE_ROWS {
@@ -701,8 +698,7 @@ pub fn profile_from_csv(text: &str, origin: &str) -> Result<StickProfile> {
         }
         points.push((t, angle));
     }
-    StickProfile::new(&points)
-        .map_err(|e| Error::InvalidProfile(format!("{}: {e}", quote(origin))))
+    StickProfile::new(&points).map_err(|e| Error::InvalidProfile(format!("{}: {e}", quote(origin))))
 }
 
 /// [`profile_from_csv`] on a file, read like a scenario file (a regular file of at most

@@ -367,7 +367,10 @@ mod tests {
         for key in valid_keys() {
             let m = meaning(key).unwrap_or_else(|| panic!("{key} has no meaning"));
             if let Some(u) = unit(key) {
-                assert!(m.starts_with(&format!("{u},")), "{key}: {m} should start with {u}");
+                assert!(
+                    m.starts_with(&format!("{u},")),
+                    "{key}: {m} should start with {u}"
+                );
             }
         }
     }

@@ -80,7 +80,9 @@ fn simulate_writes_csv_with_units_and_an_svg() {
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(&csv).unwrap();
-    let mut rdr = csv::Reader::from_reader(text.as_bytes());
+    let mut rdr = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .from_reader(text.as_bytes());
     let header: Vec<String> = rdr.headers().unwrap().iter().map(String::from).collect();
     for col in [
         "t [s]",
@@ -206,14 +208,27 @@ fn scenario_show_round_trips_through_a_file() {
             "--json",
         ]);
         assert!(from_file.status.success(), "{}", stderr(&from_file));
-        assert_eq!(
-            stdout(&from_file),
-            stdout(&builtin),
-            "{name}: file and built-in differ"
+        // The same run, but a file never takes a built-in's name: it is named by its path.
+        let mut a: serde_json::Value = serde_json::from_str(&stdout(&from_file)).unwrap();
+        let mut b: serde_json::Value = serde_json::from_str(&stdout(&builtin)).unwrap();
+        assert_eq!(a["scenario"], path.to_str().unwrap());
+        assert_eq!(b["scenario"], name);
+        a["scenario"] = "".into();
+        b["scenario"] = "".into();
+        assert_eq!(a, b, "{name}: file and built-in differ");
+        // And `show` of the file prints it back, but for the name.
+        let again = stdout(&evsim(&["scenario", "show", path.to_str().unwrap()]));
+        let renamed = stdout(&shown).replacen(
+            &format!("name = \"{name}\""),
+            &format!("name = \"{}\"", path.to_str().unwrap()),
+            1,
         );
-        // And `show` of the file prints it back unchanged.
-        let again = evsim(&["scenario", "show", path.to_str().unwrap()]);
-        assert_eq!(stdout(&again), stdout(&shown));
+        let strip = |t: &str| -> Vec<String> {
+            t.lines()
+                .map(|l| l.split(" # ").next().unwrap().trim_end().to_string())
+                .collect()
+        };
+        assert_eq!(strip(&again), strip(&renamed));
     }
     let list = stdout(&evsim(&["scenario", "list"]));
     assert!(list.contains("seed") && list.contains("full-stop"));

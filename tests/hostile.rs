@@ -807,21 +807,21 @@ fn size_checks_come_before_work() {
         .needle("regular file"),
         case(
             "a FIFO as the scenario",
-            &["simulate", "--scenario", "fifo"],
+            &["simulate", "--scenario", "./fifo"],
         )
         .with(Setup::Fifo("fifo"))
         .exit(2)
         .needle("regular file"),
         case(
             "a directory as the scenario",
-            &["simulate", "--scenario", "dir"],
+            &["simulate", "--scenario", "./dir"],
         )
         .with(Setup::Dir("dir"))
         .exit(2)
         .needle("directory"),
         case(
             "a symlink to a directory as the scenario",
-            &["simulate", "--scenario", "link"],
+            &["simulate", "--scenario", "./link"],
         )
         .with(Setup::Dir("dir"))
         .with(Setup::Symlink("link", "dir"))
@@ -829,11 +829,11 @@ fn size_checks_come_before_work() {
         .needle("directory"),
         case(
             "a dangling symlink as the scenario",
-            &["simulate", "--scenario", "link"],
+            &["simulate", "--scenario", "./link"],
         )
         .with(Setup::Symlink("link", "nowhere.toml"))
         .exit(2)
-        .needle("unknown scenario"),
+        .needle("No such file"),
         case(
             "a symlink loop as the scenario",
             &["simulate", "--scenario", "a.toml"],
@@ -1033,7 +1033,7 @@ fn outputs_never_destroy_a_file() {
         .may_change("out.csv")
         .check(|dir, _| {
             let kind = last_csv_row_kind(&dir.join("out.csv"))?;
-            if kind == "boundary" {
+            if kind == "end" {
                 Ok(())
             } else {
                 Err(format!("last row {kind:?}"))
@@ -1049,7 +1049,7 @@ fn outputs_never_destroy_a_file() {
         .check(|dir, _| {
             let link = fs::symlink_metadata(dir.join("link.csv")).map_err(|e| e.to_string())?;
             let kind = last_csv_row_kind(&dir.join("data.csv"))?;
-            if link.file_type().is_symlink() && kind == "boundary" {
+            if link.file_type().is_symlink() && kind == "end" {
                 Ok(())
             } else {
                 Err("link or target wrong".into())
@@ -1117,7 +1117,7 @@ fn outputs_never_destroy_a_file() {
         )
         .check(|_, o| {
             let out = String::from_utf8_lossy(&o.stdout);
-            if out.starts_with("t [s],") && out.contains("top speed") {
+            if out.starts_with("# evsim") && out.contains("\nt [s],") && out.contains("top speed") {
                 Ok(())
             } else {
                 Err(format!("stdout: {}", &out[..out.len().min(200)]))
@@ -1191,7 +1191,7 @@ fn outputs_never_destroy_a_file() {
                     return Ok(());
                 }
                 let kind = last_csv_row_kind(&dir.join("big.csv"))?;
-                if kind == "boundary" {
+                if kind == "end" {
                     Ok(())
                 } else {
                     Err(format!("big.csv truncated: last row {kind:?}"))
@@ -1463,7 +1463,12 @@ fn profile_and_parameter_hygiene() {
             .file("c.toml", "t_end = 1.5e-5\n[parameters]\nmass = 1e-200\ndelta = 5e-7\n[profile]\npoints = [[0,0],[1e-5,1e-30],[2e-5,0]]\n")
             .check(|_, o| {
                 let out = String::from_utf8_lossy(&o.stdout);
-                let long = out.lines().filter(|l| !l.starts_with("points")).find(|l| l.len() > 60);
+                // Each key's value, without the comment `show` adds after it.
+                let long = out
+                    .lines()
+                    .filter(|l| !l.starts_with("points"))
+                    .map(|l| l.split(" # ").next().unwrap_or(l).trim_end())
+                    .find(|l| l.len() > 60);
                 if let Some(l) = long {
                     return Err(format!("long line {l}"));
                 }

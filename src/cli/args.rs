@@ -345,7 +345,7 @@ const COMPARE_HELP: &str = "Each run is a scenario with its settings. Give them 
 --run 'seed --rtol 1e-6' --run 'full-stop --solver rk45 --set parameters.mass=250'\n\
 A --run is a scenario followed by its own flags (--solver, --rtol, --atol, --jacobian, --set, \
 --profile, --delta, --battery-voltage, --cutoff, --cycles), which override the shared ones; \
-quote values with spaces. With no --scenario and no --run, the scenario is seed. \
+quote values with spaces. With no --scenario, the lists (or, without --run, the shared flags) run seed. \
 The table shows the summary figures of every run and their differences against the first run.";
 
 #[derive(Debug, Args)]
@@ -380,7 +380,12 @@ pub struct CompareArgs {
 
 /// One `--run` of compare: a scenario and its own flags, each overriding compare's.
 #[derive(Debug, Parser)]
-#[command(name = "--run", no_binary_name = true, allow_negative_numbers = true, disable_help_flag = true)]
+#[command(
+    name = "--run",
+    no_binary_name = true,
+    allow_negative_numbers = true,
+    disable_help_flag = true
+)]
 pub struct RunSpec {
     /// The scenario.
     #[arg(value_name = "SCENARIO")]

@@ -12,8 +12,8 @@ use super::args::{CompareArgs, RunSpec, ScenarioChanges, SolverArgs};
 use super::input::{self, Loaded, Stdin};
 use super::output::emit;
 use super::{
-    CliResult, Failure, csv_io, internal, json, prepare_outputs, require_available,
-    sim_options, solver_failure, stdout_csv,
+    CliResult, Failure, csv_io, internal, json, prepare_outputs, require_available, sim_options,
+    solver_failure, stdout_csv,
 };
 
 /// The most runs of one comparison.
@@ -75,11 +75,21 @@ const FIGURES: [Figure; 15] = [
     ("final speed [m/s]", "final_v", 6, |f| f.final_state.v),
     ("distance [m]", "final_x", 3, |f| f.final_state.x),
     ("charge drawn [C]", "charge_drawn_C", 3, |f| f.charge_drawn),
-    ("charge regenerated [C]", "charge_regenerated_C", 3, |f| f.charge_regenerated),
-    ("net charge drawn [C]", "net_charge_drawn_C", 3, |f| f.net_charge_drawn),
-    ("battery energy [J]", "energy_battery_J", 2, |f| f.energy_battery),
-    ("peak current [A]", "peak_motor_current_A", 3, |f| f.peak_motor_current),
-    ("peak charging [A]", "peak_charging_current_A", 3, |f| f.peak_charging_current),
+    ("charge regenerated [C]", "charge_regenerated_C", 3, |f| {
+        f.charge_regenerated
+    }),
+    ("net charge drawn [C]", "net_charge_drawn_C", 3, |f| {
+        f.net_charge_drawn
+    }),
+    ("battery energy [J]", "energy_battery_J", 2, |f| {
+        f.energy_battery
+    }),
+    ("peak current [A]", "peak_motor_current_A", 3, |f| {
+        f.peak_motor_current
+    }),
+    ("peak charging [A]", "peak_charging_current_A", 3, |f| {
+        f.peak_charging_current
+    }),
     ("band entries", "band_entries", 0, |f| f.band_entries),
     ("steps", "steps", 0, |f| f.stats.steps),
     ("RHS evals", "rhs_evals", 0, |f| f.stats.rhs_evals),
@@ -204,7 +214,9 @@ fn with_solver(base: &SolverArgs, solver: super::args::Solver, rtol: f64) -> Sol
 fn runs(a: &CompareArgs) -> Result<Vec<Run>, Failure> {
     let mut stdin = Stdin::default();
     let mut runs = Vec::new();
-    let scenarios: Vec<String> = if a.scenarios.is_empty() && a.runs.is_empty() {
+    // The lists apply to seed when no scenario is named.
+    let lists = !a.solvers.is_empty() || !a.rtols.is_empty();
+    let scenarios: Vec<String> = if a.scenarios.is_empty() && (a.runs.is_empty() || lists) {
         vec!["seed".into()]
     } else {
         a.scenarios.clone()
@@ -248,7 +260,11 @@ fn runs(a: &CompareArgs) -> Result<Vec<Run>, Failure> {
         let shown = evsim::scenario::sanitize(text.trim());
         let spec = RunSpec::try_parse_from(&words).map_err(|e| {
             let first = e.to_string();
-            let first = first.lines().next().unwrap_or("").trim_start_matches("error: ");
+            let first = first
+                .lines()
+                .next()
+                .unwrap_or("")
+                .trim_start_matches("error: ");
             Failure::input(format!("--run '{shown}': {first}"))
         })?;
         if spec.scenario.is_some() && spec.scenario_flag.is_some() {
@@ -324,9 +340,14 @@ pub fn compare_cmd(a: CompareArgs) -> CliResult {
         })?);
     }
     if let Some(out) = &outputs[0] {
-        let labelled: Vec<(&str, &Simulation)> =
-            runs.iter().map(|r| r.label.as_str()).zip(sims.iter()).collect();
-        let title = if runs.iter().all(|r| r.options.solver == runs[0].options.solver && r.options.rtol == runs[0].options.rtol) {
+        let labelled: Vec<(&str, &Simulation)> = runs
+            .iter()
+            .map(|r| r.label.as_str())
+            .zip(sims.iter())
+            .collect();
+        let title = if runs.iter().all(|r| {
+            r.options.solver == runs[0].options.solver && r.options.rtol == runs[0].options.rtol
+        }) {
             format!(
                 "evsim: {} compared, {} at rtol {:e}",
                 runs.len(),
@@ -394,37 +415,50 @@ fn table(runs: &[Run], figures: &[Figures]) -> String {
     let mut text = String::new();
     for (k, r) in runs.iter().enumerate() {
         text.push_str(&format!("run {}: {}", k + 1, r.label));
-        if r.from_run || !(r.label.contains(", rtol") || r.label.contains(&format!(", {}", r.options.solver))) {
-            text.push_str(&format!(" ({} at rtol {:e})", r.options.solver, r.options.rtol));
+        if r.from_run
+            || !(r.label.contains(", rtol") || r.label.contains(&format!(", {}", r.options.solver)))
+        {
+            text.push_str(&format!(
+                " ({} at rtol {:e})",
+                r.options.solver, r.options.rtol
+            ));
         }
         text.push('\n');
     }
     let width = |cells: &dyn Fn(usize) -> String| {
-        (0..runs.len()).map(|k| cells(k).len()).max().unwrap_or(0).max(8) + 2
+        (0..runs.len())
+            .map(|k| cells(k).len())
+            .max()
+            .unwrap_or(0)
+            .max(8)
+            + 2
     };
     text.push('\n');
     let name_w = 24;
-    let block = |text: &mut String, title: &str, ks: &[usize], value: &dyn Fn(usize, &Figure) -> String| {
-        let col_w = FIGURES
-            .iter()
-            .map(|f| width(&|k| value(k, f)))
-            .max()
-            .unwrap_or(10);
-        text.push_str(&format!("{title:<name_w$}"));
-        for &k in ks {
-            text.push_str(&format!("{:>col_w$}", format!("run {}", k + 1)));
-        }
-        text.push('\n');
-        for f in &FIGURES {
-            text.push_str(&format!("  {:<w$}", f.0, w = name_w - 2));
+    let block =
+        |text: &mut String, title: &str, ks: &[usize], value: &dyn Fn(usize, &Figure) -> String| {
+            let col_w = FIGURES
+                .iter()
+                .map(|f| width(&|k| value(k, f)))
+                .max()
+                .unwrap_or(10);
+            text.push_str(&format!("{title:<name_w$}"));
             for &k in ks {
-                text.push_str(&format!("{:>col_w$}", value(k, f)));
+                text.push_str(&format!("{:>col_w$}", format!("run {}", k + 1)));
             }
             text.push('\n');
-        }
-    };
+            for f in &FIGURES {
+                text.push_str(&format!("  {:<w$}", f.0, w = name_w - 2));
+                for &k in ks {
+                    text.push_str(&format!("{:>col_w$}", value(k, f)));
+                }
+                text.push('\n');
+            }
+        };
     let all: Vec<usize> = (0..runs.len()).collect();
-    block(&mut text, "figures", &all, &|k, f| number((f.3)(&figures[k]), f.2));
+    block(&mut text, "figures", &all, &|k, f| {
+        number((f.3)(&figures[k]), f.2)
+    });
     text.push('\n');
     let rest: Vec<usize> = (1..runs.len()).collect();
     block(&mut text, "difference from run 1", &rest, &|k, f| {
@@ -444,9 +478,11 @@ fn write_compare_csv(
     out: &mut dyn std::io::Write,
 ) -> csv::Result<()> {
     let mut w = csv::Writer::from_writer(out);
-    let mut header: Vec<String> = ["run", "label", "scenario", "solver", "rtol", "atol", "status"]
-        .map(String::from)
-        .to_vec();
+    let mut header: Vec<String> = [
+        "run", "label", "scenario", "solver", "rtol", "atol", "status",
+    ]
+    .map(String::from)
+    .to_vec();
     header.extend(FIGURES.iter().map(|f| f.1.to_string()));
     header.extend(FIGURES.iter().map(|f| format!("diff_{}", f.1)));
     w.write_record(&header)?;

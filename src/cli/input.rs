@@ -78,7 +78,11 @@ pub fn load(name: &str, changes: &ScenarioChanges, stdin: &mut Stdin) -> Result<
         assignments.push((key, value));
     }
     let flags: [(&str, &str, Option<toml::Value>); 4] = [
-        ("--delta", "parameters.delta", changes.delta.map(toml::Value::Float)),
+        (
+            "--delta",
+            "parameters.delta",
+            changes.delta.map(toml::Value::Float),
+        ),
         (
             "--battery-voltage",
             "battery_voltage",
@@ -113,8 +117,8 @@ pub fn load(name: &str, changes: &ScenarioChanges, stdin: &mut Stdin) -> Result<
         assignments.push((key.to_string(), value));
     }
     if !assignments.is_empty() {
-        scenario = ScenarioForm::new(&scenario)?
-            .with(assignments.iter().map(|(k, v)| (k.as_str(), v)))?;
+        scenario =
+            ScenarioForm::new(&scenario)?.with(assignments.iter().map(|(k, v)| (k.as_str(), v)))?;
     }
     Ok(Loaded {
         scenario,

@@ -267,7 +267,9 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
     let columns = match &a.columns {
         None => None,
         Some(_) if a.csv.is_none() => {
-            return Err(Failure::input("--columns chooses the CSV's columns; give --csv too"));
+            return Err(Failure::input(
+                "--columns chooses the CSV's columns; give --csv too",
+            ));
         }
         Some(names) => Some(report::select_columns(on, names).map_err(Failure::input)?),
     };
@@ -318,7 +320,10 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
         if !loaded.overrides.is_empty() {
             // Right after the heading line.
             let at = text.find('\n').map_or(text.len(), |i| i + 1);
-            text.insert_str(at, &format!("  {:<22}{}\n", "changes", loaded.overrides.join(", ")));
+            text.insert_str(
+                at,
+                &format!("  {:<22}{}\n", "changes", loaded.overrides.join(", ")),
+            );
         }
         emit(&text)?;
     }
@@ -449,7 +454,9 @@ fn study_cmd(a: StudyArgs) -> CliResult {
     if let Some(out) = &outputs[1] {
         let title = format!(
             "work-precision on '{}' (reference: {} at rtol {:e})",
-            loaded.described(), study.reference_solver, study.reference_rtol
+            loaded.described(),
+            study.reference_solver,
+            study.reference_rtol
         );
         let svg = evsim::plot::log_log_svg(
             &title,
@@ -480,7 +487,11 @@ fn study_cmd(a: StudyArgs) -> CliResult {
 
 fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
     if a.scenario.changes.delta.is_some()
-        || a.scenario.changes.set.iter().any(|s| s.trim_start().starts_with("parameters.delta"))
+        || a.scenario
+            .changes
+            .set
+            .iter()
+            .any(|s| s.trim_start().starts_with("parameters.delta"))
     {
         return Err(Failure::input(
             "--delta does not apply to delta-study, which runs every δ of --deltas",
@@ -523,7 +534,8 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
             .collect();
         let title = format!(
             "solver cost against the saturation width, '{}' at rtol {:e}",
-            loaded.described(), a.rtol
+            loaded.described(),
+            a.rtol
         );
         let svg = evsim::plot::log_log_svg(&title, "delta [rad/s]", "RHS evaluations", &series)
             .map_err(internal)?;
