@@ -232,7 +232,7 @@ fn runs(a: &CompareArgs) -> Result<Vec<Run>, Failure> {
     } else {
         a.rtols.clone()
     };
-    if a.solver.jacobian.is_some() && !solvers.iter().any(|&s| s == super::args::Solver::Cvode) {
+    if a.solver.jacobian.is_some() && !solvers.contains(&super::args::Solver::Cvode) {
         return Err(Failure::input("--jacobian applies to --solver cvode only"));
     }
     for name in &scenarios {
