@@ -143,11 +143,9 @@ pub enum Command {
     #[command(subcommand)]
     Scenario(ScenarioCommand),
     /// Run a sweep spec's variants in parallel into one results table (Parquet, CSV).
-    #[cfg(feature = "sweep")]
     #[command(allow_negative_numbers = true)]
     Sweep(super::sweep::SweepArgs),
     /// Merge the tables of a sweep's shards, checking every run is there exactly once.
-    #[cfg(feature = "sweep")]
     Merge(super::sweep::MergeArgs),
 }
 

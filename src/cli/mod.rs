@@ -8,7 +8,6 @@
 
 pub mod args;
 pub mod output;
-#[cfg(feature = "sweep")]
 pub mod sweep;
 
 use std::io::IsTerminal;
@@ -60,9 +59,7 @@ pub fn run(command: Command) -> CliResult {
         Command::Events(a) => events_cmd(a),
         Command::Compare(a) => compare_cmd(a),
         Command::DeltaStudy(a) => delta_cmd(a),
-        #[cfg(feature = "sweep")]
         Command::Sweep(a) => sweep::sweep_cmd(a),
-        #[cfg(feature = "sweep")]
         Command::Merge(a) => sweep::merge_cmd(a),
         Command::Scenario(ScenarioCommand::List) => {
             let mut text = String::new();
