@@ -207,6 +207,11 @@ fn convention(name: &str) -> &'static str {
         "current_limit_state" => "+1 at the traction limit, -1 at the regenerative one, 0 below",
         "converter_ratio" => "i_b / i_a (1 below the limits)",
         "wheel_stuck" => "1 while the wheel is stuck",
+        "state_of_charge" => "SOC = SOC0 - net_charge_drawn / Q; 1 when full",
+        "open_circuit_voltage" => "OCV(SOC)",
+        "terminal_voltage" => "OCV - sum of the RC voltages - R0 i_b",
+        "rc_voltage_1" | "rc_voltage_2" => "voltage across RC pair k",
+        "acceleration" => "dv/dt; positive forward",
         n if n.starts_with("energy_") || n == "kinetic_energy" => ">= 0",
         _ => "",
     }
@@ -328,7 +333,11 @@ pub fn write_csv_documented<W: Write>(
     };
     for &k in &shown {
         let header = all[k].0;
-        let _ = writeln!(head, "#   {header}: {}", convention(bare(header)));
+        match convention(bare(header)) {
+            "" => writeln!(head, "#   {header}"),
+            c => writeln!(head, "#   {header}: {c}"),
+        }
+        .ok();
     }
     out.write_all(head.as_bytes())?;
     write_rows(sim, Some(&shown), out)

@@ -158,10 +158,13 @@ fn unknown_key(key: &str) -> Error {
 /// than an error line may be.
 pub fn unknown_key_among(key: &str, extra: &[&'static str]) -> Error {
     let keys: Vec<&str> = extra.iter().copied().chain(valid_keys()).collect();
-    let nearest = keys
-        .iter()
-        .min_by_key(|k| edit_distance(key, k))
-        .filter(|k| edit_distance(key, k) <= key.len().max(3) / 3);
+    // A leaf without its section (`mass` for `parameters.mass`) first, else the nearest typo.
+    let leaf = format!(".{key}");
+    let nearest = keys.iter().find(|k| k.ends_with(&leaf)).or_else(|| {
+        keys.iter()
+            .min_by_key(|k| edit_distance(key, k))
+            .filter(|k| edit_distance(key, k) <= key.len().max(3) / 3)
+    });
     let hint = nearest
         .map(|k| format!("did you mean {k}? "))
         .unwrap_or_default();
@@ -473,6 +476,8 @@ mod tests {
         for (text, want) in cases {
             assert_eq!(parse_assignment(text).unwrap().1, want, "{text}");
         }
+        let err = parse_assignment("mass=1").unwrap_err().to_string();
+        assert!(err.contains("did you mean parameters.mass?"), "{err}");
         for bad in ["parameters.mass", "mass=1", "parameters.mass=", "name=a\nb"] {
             let err = parse_assignment(bad).unwrap_err().to_string();
             assert!(!err.contains('\n'), "{err}");
