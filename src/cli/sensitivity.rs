@@ -75,14 +75,15 @@ pub fn run(a: SensitivityArgs) -> CliResult {
     let names = parameter_names(&a.params)?;
     // The names are checked before any work, like every other input.
     evsim::sim::parameter_indices(&names)?;
-    let scenario = load_scenario(&a.scenario)?;
+    let loaded = load_scenario(&a.scenario)?;
+    let scenario = &loaded.scenario;
     let options = SimOptions::new(SolverKind::Cvode, a.rtol);
     options.validate()?;
     let outputs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
-        &[&a.scenario.scenario],
+        &loaded.inputs,
     )?;
-    let s = sensitivities(&scenario, &options, &names)?;
+    let s = sensitivities(scenario, &options, &names)?;
     if let Some(out) = &outputs[0] {
         out.write(|w| write_csv(&s, a.trajectory, w))?;
     }
