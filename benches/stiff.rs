@@ -1,5 +1,6 @@
-//! Rodas5P against RK45 and CVODE on the EV drives and on Van der Pol (ε = 1e-6), one
-//! process, interleaved: each round times every backend once, in rotated order, so a noisy
+//! Every backend through `sim::simulate` end to end (driver, observers, output grid) with its
+//! error against a tight reference; Rodas5P against RK45 and CVODE on the EV drives and on
+//! Van der Pol (ε = 1e-6) at the integrator level; all in one process, interleaved: each round times every backend once, in rotated order, so a noisy
 //! neighbour slows them all alike. Prints the median time per drive with its range over the
 //! rounds, the steps, and the cost per step; then the same cases through criterion.
 //!
@@ -20,11 +21,14 @@ use evsim::reference::VanDerPol;
 use evsim::rk45::{Rk45, Rk45Config};
 use evsim::rodas::{Rodas, RodasConfig};
 use evsim::scenario::Scenario;
+use evsim::sim::{SimOptions, Simulation, SolverKind, simulate};
 
 /// One measured case: runs once, returns (accepted steps, a value of the result).
 struct Case {
     label: String,
     run: Box<dyn FnMut() -> (u64, f64)>,
+    /// What to print after the timing (the error against a reference).
+    note: String,
 }
 
 fn rodas_config(rtol: f64) -> RodasConfig {
@@ -57,6 +61,7 @@ fn drive_cases(scenario: &Scenario, rtol: f64) -> Vec<Case> {
                 let d = drive::drive(&mut integ, &segments).expect("the drive completes");
                 (d.stats.steps, d.y[evsim::model::MOMENTUM] + d.y[0])
             }),
+            note: String::new(),
         }
     }
     let mut cases = Vec::new();
@@ -121,12 +126,14 @@ fn vdp_cases(rtol: f64) -> Vec<Case> {
             run: Box::new(move || {
                 to_end(Rodas::new_fixed(vdp, 0.0, &VanDerPol::Y0, &rodas_config(rtol)).unwrap())
             }),
+            note: String::new(),
         },
         Case {
             label: format!("vdpol {rtol:e} rodas5p heap"),
             run: Box::new(move || {
                 to_end(Rodas::new(vdp, 0.0, &VanDerPol::Y0, &rodas_config(rtol)).unwrap())
             }),
+            note: String::new(),
         },
     ];
     #[cfg(feature = "sundials")]
@@ -141,13 +148,72 @@ fn vdp_cases(rtol: f64) -> Vec<Case> {
                 };
                 to_end(Cvode::new(vdp, 0.0, &VanDerPol::Y0, &cfg).unwrap())
             }),
+            note: String::new(),
         });
     }
     cases
 }
 
+/// The reference of a scenario: CVODE at rtol 1e-12 (Rodas where the build has no CVODE).
+fn reference(scenario: &Scenario) -> Simulation {
+    let kind = if SolverKind::Cvode.available() {
+        SolverKind::Cvode
+    } else {
+        SolverKind::Rodas
+    };
+    simulate(scenario, &SimOptions::new(kind, 1e-12)).expect("the reference completes")
+}
+
+/// `run` against `reference`: the study's error (charge, speed, distance on the shared
+/// rows, relative to each one's largest value) and the largest relative error of the final
+/// states and books.
+fn errors(run: &Simulation, reference: &Simulation) -> (f64, f64) {
+    let grid = evsim::study::errors_against(run, reference)
+        .expect("same rows")
+        .into_iter()
+        .fold(0.0, f64::max);
+    let (a, b) = (run.last().unwrap().state, reference.last().unwrap().state);
+    let books = a
+        .iter()
+        .zip(&b)
+        .map(|(x, r)| (x - r).abs() / r.abs().max(f64::MIN_POSITIVE))
+        .fold(0.0, f64::max);
+    (grid, books)
+}
+
+/// `sim::simulate` end to end (driver, three observers, the 0.1 s grid) on every backend of
+/// this build, with each run's error against the reference.
+fn simulate_cases(scenario: &Scenario, rtol: f64, reference: &Simulation) -> Vec<Case> {
+    SolverKind::available_kinds()
+        .into_iter()
+        .map(|kind| {
+            let options = SimOptions::new(kind, rtol);
+            let run = simulate(scenario, &options).expect("the drive completes");
+            let (grid, books) = errors(&run, reference);
+            let scenario = scenario.clone();
+            Case {
+                label: format!("simulate {} {rtol:e} {kind}", scenario.name),
+                run: Box::new(move || {
+                    let run =
+                        simulate(black_box(&scenario), &options).expect("the drive completes");
+                    (run.stats.steps, run.last().unwrap().state[0])
+                }),
+                note: format!("err {grid:.1e}, final books {books:.1e}"),
+            }
+        })
+        .collect()
+}
+
 fn all_cases() -> Vec<Vec<Case>> {
+    let (seed, full_stop) = (
+        reference(&Scenario::seed()),
+        reference(&Scenario::full_stop()),
+    );
     vec![
+        simulate_cases(&Scenario::seed(), 1e-6, &seed),
+        simulate_cases(&Scenario::seed(), 1e-8, &seed),
+        simulate_cases(&Scenario::full_stop(), 1e-6, &full_stop),
+        simulate_cases(&Scenario::full_stop(), 1e-8, &full_stop),
         drive_cases(&Scenario::seed(), 1e-6),
         drive_cases(&Scenario::seed(), 1e-8),
         drive_cases(&Scenario::full_stop(), 1e-8),
@@ -191,14 +257,15 @@ fn interleaved(group: &mut [Case], rounds: usize) {
     for (i, c) in group.iter().enumerate() {
         let (lo, hi) = (times[i][0], times[i][times[i].len() - 1]);
         println!(
-            "{:<34} {:>9.1} µs  [{:>8.1} – {:>8.1}]  {:>6} steps  {:>7.1} ns/step  ×{:.2}",
+            "{:<34} {:>9.1} µs  [{:>8.1} – {:>8.1}]  {:>6} steps  {:>7.1} ns/step  ×{:.2}  {}",
             c.label,
             medians[i] * 1e6,
             lo * 1e6,
             hi * 1e6,
             steps[i],
             medians[i] * 1e9 / steps[i] as f64,
-            medians[i] / fastest
+            medians[i] / fastest,
+            c.note
         );
     }
     println!();

@@ -398,3 +398,101 @@ impl OdeSystem for ProtheroRobinson {
         Ok(())
     }
 }
+
+/// `y' = -λ y` with three quadratures: `Q0' = y`, `Q1' = cos ωt` and `Q2' = t y`, from
+/// `Q(0) = 0`. The second integrand depends on t alone, the third on both t and y, so a
+/// Rosenbrock method needs ∂g/∂t as well as ∂g/∂y; with `derivatives` false the problem
+/// offers neither (nor ∂f/∂y, ∂f/∂t) and a backend takes difference quotients.
+#[derive(Debug, Clone, Copy)]
+pub struct DecayBooks {
+    /// Rate λ of the decay.
+    pub lambda: f64,
+    /// Angular frequency ω of the second integrand.
+    pub omega: f64,
+    /// Whether the analytic derivatives are offered.
+    pub derivatives: bool,
+}
+
+impl DecayBooks {
+    /// The exact state and quadratures from `y(0) = y0`, `Q(0) = 0`, at `t`.
+    pub fn exact(&self, y0: f64, t: f64) -> [f64; 4] {
+        let (l, w) = (self.lambda, self.omega);
+        let e = (-l * t).exp();
+        [
+            y0 * e,
+            y0 * (1.0 - e) / l,
+            (w * t).sin() / w,
+            y0 * (1.0 / (l * l) - e * (t / l + 1.0 / (l * l))),
+        ]
+    }
+}
+
+impl OdeSystem for DecayBooks {
+    fn dim(&self) -> usize {
+        1
+    }
+    fn rhs(&mut self, _t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
+        dy[0] = -self.lambda * y[0];
+        Ok(())
+    }
+    fn has_jacobian(&self) -> bool {
+        self.derivatives
+    }
+    fn jacobian(
+        &mut self,
+        _t: f64,
+        _y: &[f64],
+        _fy: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        j[(0, 0)] = -self.lambda;
+        Ok(())
+    }
+    fn has_time_derivative(&self) -> bool {
+        self.derivatives
+    }
+    fn time_derivative(
+        &mut self,
+        _t: f64,
+        _y: &[f64],
+        _fy: &[f64],
+        _dfdt: &mut [f64],
+    ) -> CallbackResult {
+        Ok(())
+    }
+    fn num_quadratures(&self) -> usize {
+        3
+    }
+    fn quadrature_rhs(&mut self, t: f64, y: &[f64], dq: &mut [f64]) -> CallbackResult {
+        dq[0] = y[0];
+        dq[1] = (self.omega * t).cos();
+        dq[2] = t * y[0];
+        Ok(())
+    }
+    fn has_quadrature_jacobian(&self) -> bool {
+        self.derivatives
+    }
+    fn quadrature_jacobian(
+        &mut self,
+        t: f64,
+        _y: &[f64],
+        mut j: DMatrixViewMut<'_, f64>,
+    ) -> CallbackResult {
+        j[(0, 0)] = 1.0;
+        j[(2, 0)] = t;
+        Ok(())
+    }
+    fn has_quadrature_time_derivative(&self) -> bool {
+        self.derivatives
+    }
+    fn quadrature_time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dgdt: &mut [f64],
+    ) -> CallbackResult {
+        dgdt[1] = -self.omega * (self.omega * t).sin();
+        dgdt[2] = y[0];
+        Ok(())
+    }
+}

@@ -1,6 +1,7 @@
 //! RK45 on fixed-size arrays against RK45 on the heap: the same arithmetic, so the same
 //! steps and bit-identical states, dense output and counters (and so Hairer's published
-//! DOPRI5 counts on the Arenstorf orbit, pinned in tests/integrators.rs, hold for both).
+//! DOPRI5 counts on the Arenstorf orbit, pinned in tests/integrators.rs, hold for both),
+//! with and without native quadratures.
 
 mod support;
 
@@ -8,6 +9,7 @@ use evsim::ode::{Integrator, OdeSystem, StepOutcome, Tolerances};
 use evsim::reference::{Arenstorf, VanDerPol};
 use evsim::rk45::{Rk45, Rk45Config};
 use evsim::scenario::Scenario;
+use evsim::storage::Fixed;
 
 /// Step both to the stop time, comparing every step's time, state and an interior dense
 /// value bit for bit.
@@ -64,8 +66,12 @@ fn rk45_fixed_is_bit_identical_to_heap_on_a_stiff_problem() {
     assert!(heap.stats().error_test_failures > 0);
 }
 
+/// The EV drives, quadratures as 9 states (`Fixed<9>`) and native as `sim::integrate`
+/// runs them (2 states and 7 quadratures in vectors 10 wide, `Fixed<2, 10>`, with the
+/// simulation's quadrature control), fixed against heap.
 #[test]
 fn rk45_fixed_is_bit_identical_to_heap_on_the_ev_drives() {
+    let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
     for scenario in [Scenario::seed(), Scenario::full_stop()] {
         for rtol in [1e-6, 1e-8] {
             let (model, segments, y0) = support::drive::setup(&scenario);
@@ -77,8 +83,26 @@ fn rk45_fixed_is_bit_identical_to_heap_on_the_ev_drives() {
             let mut fixed = Rk45::new_fixed(model, segments[0].t0, &y0, &cfg).unwrap();
             let a = support::drive::drive(&mut heap, &segments).unwrap();
             let b = support::drive::drive(&mut fixed, &segments).unwrap();
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&a.y), bits(&b.y), "{} rtol {rtol:e}", scenario.name);
+            assert_eq!(a.stats, b.stats);
+            assert_eq!(a.events, b.events);
+
+            let (model, segments, y0) = support::drive::setup_native(&scenario);
+            let cfg = Rk45Config {
+                quadratures: evsim::sim::quadrature_control(rtol),
+                ..cfg
+            };
+            let mut heap = Rk45::new(model.clone(), segments[0].t0, &y0, &cfg).unwrap();
+            let mut fixed =
+                Rk45::<_, Fixed<2, 10>>::with_storage(model, segments[0].t0, &y0, &cfg).unwrap();
+            let a = support::drive::drive(&mut heap, &segments).unwrap();
+            let b = support::drive::drive(&mut fixed, &segments).unwrap();
+            assert_eq!(
+                bits(&a.y),
+                bits(&b.y),
+                "native, {} rtol {rtol:e}",
+                scenario.name
+            );
             assert_eq!(a.stats, b.stats);
             assert_eq!(a.events, b.events);
         }

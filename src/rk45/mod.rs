@@ -6,17 +6,25 @@
 //! evaluation counts match the published ones (the Arenstorf test in `tests/rk45.rs`).
 //! Integration runs forward in time.
 //!
+//! Quadratures ([`OdeSystem::num_quadratures`]) are integrated natively: every stage
+//! evaluates `f` and `g` together ([`OdeSystem::rhs_with_quadratures`]) at the stage's states,
+//! the quadratures advance with the same weights, and they enter the error test (and the
+//! initial-step heuristic) only as [`Rk45Config::quadratures`] says. The stiffness test looks
+//! at the states alone. With every quadrature under control the arithmetic is that of the
+//! quadratures integrated as states, operation for operation.
+//!
 //! Storage is generic ([`crate::storage`]): [`Rk45::new`] keeps the stages on the heap for any
-//! dimension, [`Rk45::new_fixed`] in arrays of a const-generic length N (no heap allocation,
-//! loops of known length). The arithmetic is the same operation for operation, so both give
-//! bit-identical results.
+//! dimension, [`Rk45::new_fixed`] and [`Rk45::with_storage`] in arrays of const-generic sizes
+//! (no heap allocation, loops of known length). The arithmetic is the same operation for
+//! operation, so every storage gives bit-identical results.
 
 mod tableau;
 
 use crate::ode::{
-    CallbackError, Integrator, OdeSystem, SolverError, Stats, StepControl, StepOutcome, Tolerances,
+    CallbackError, Integrator, OdeSystem, QuadratureControl, SolverError, Stats, StepControl,
+    StepOutcome, Tolerances,
 };
-use crate::storage::{Buffer, Fixed, Heap, Storage};
+use crate::storage::{Buffer, Fixed, Heap, Storage, error_weights, eval_rhs};
 use tableau::{A, C, D, E};
 
 use std::cell::RefCell;
@@ -45,6 +53,8 @@ pub struct Rk45Config {
     pub beta: f64,
     /// Run the stiffness test every this many accepted steps (1000); 0 turns it off.
     pub stiffness_check_interval: u64,
+    /// Error control of the problem's quadratures (off: they never shrink a step).
+    pub quadratures: QuadratureControl,
 }
 
 impl Default for Rk45Config {
@@ -57,6 +67,7 @@ impl Default for Rk45Config {
             fac_max: 10.0,
             beta: 0.04,
             stiffness_check_interval: 1000,
+            quadratures: QuadratureControl::Off,
         }
     }
 }
@@ -66,11 +77,15 @@ impl Default for Rk45Config {
 pub struct Rk45<P: OdeSystem, S: Storage = Heap> {
     problem: P,
     config: Rk45Config,
+    /// States and quadratures.
     n: usize,
+    nq: usize,
     t: f64,
+    /// States then quadratures (then zero padding, in fixed storage).
     y: S::Vector,
-    /// Stage derivatives; `k[0]` is f(t, y) at the current point (FSAL).
+    /// Stage derivatives f and g; `k[0]` is at the current point (FSAL).
     k: [S::Vector; 7],
+    /// A stage's states (its quadrature lanes are not used: nothing depends on them).
     y_stage: S::Vector,
     y_new: S::Vector,
     y_err: S::Vector,
@@ -78,8 +93,12 @@ pub struct Rk45<P: OdeSystem, S: Storage = Heap> {
     /// the first request through `&self` (most steps are never interpolated).
     dense: RefCell<DenseCache<S::Vector>>,
     last_stage_failure: Option<(f64, CallbackError)>,
-    /// Absolute tolerance per component.
+    /// Absolute tolerance per lane; infinite for a quadrature out of the error test.
     atol: S::Vector,
+    /// Components in the error test: the states and the controlled quadratures.
+    n_controlled: usize,
+    /// Whether any quadrature is in the error test.
+    quadratures_controlled: bool,
     t_old: f64,
     h_old: f64,
     /// Step size to try next; 0 before the first step (then Hairer's heuristic picks it).
@@ -103,8 +122,8 @@ impl<P: OdeSystem> Rk45<P, Heap> {
 }
 
 impl<P: OdeSystem, const N: usize> Rk45<P, Fixed<N>> {
-    /// Create an integrator for a problem of exactly `N` states from `(t0, y0)`, with every
-    /// stage in arrays of length N (no heap allocation while stepping).
+    /// Create an integrator for a problem of exactly `N` states and no quadratures from
+    /// `(t0, y0)`, with every stage in arrays of length N (no heap allocation while stepping).
     pub fn new_fixed(
         problem: P,
         t0: f64,
@@ -116,8 +135,20 @@ impl<P: OdeSystem, const N: usize> Rk45<P, Fixed<N>> {
 }
 
 impl<P: OdeSystem, S: Storage> Rk45<P, S> {
+    /// Create an integrator in storage `S` (for [`Fixed<S, W>`]: exactly S states, and
+    /// states plus quadratures at most W) from `(t0, y0)`, `y0` the states then the
+    /// quadratures.
+    pub fn with_storage(
+        problem: P,
+        t0: f64,
+        y0: &[f64],
+        config: &Rk45Config,
+    ) -> Result<Self, SolverError> {
+        Self::build(problem, t0, y0, config)
+    }
+
     fn build(problem: P, t0: f64, y0: &[f64], config: &Rk45Config) -> Result<Self, SolverError> {
-        let n = problem.dim();
+        let (n, nq) = (problem.dim(), problem.num_quadratures());
         if n == 0 {
             return Err(SolverError::invalid(
                 "dimension",
@@ -125,16 +156,17 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
                 "the problem has no states",
             ));
         }
-        if let Some(fixed) = S::FIXED
-            && fixed != n
+        if let Some((s, w)) = S::FIXED
+            && !S::fits(n, nq)
         {
             return Err(SolverError::invalid(
                 "dimension",
-                n,
-                format!("this integrator holds exactly {fixed} states"),
+                format!("{n} states and {nq} quadratures"),
+                format!("this integrator holds exactly {s} states and {w} values"),
             ));
         }
         config.tolerances.validate(n)?;
+        config.quadratures.validate(nq)?;
         config.step.validate()?;
         // (name, value, lower bound, upper bound, whether the lower bound itself is allowed):
         // β = 0 turns the Lund stabilisation off and is a legitimate choice.
@@ -159,15 +191,19 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
                 "must be finite and > 1",
             ));
         }
-        let zeros = || S::Vector::zeroed(n);
-        let mut atol = zeros();
-        for (i, a) in atol.as_mut_slice().iter_mut().enumerate() {
-            *a = config.tolerances.atol.get(i);
-        }
+        let zeros = || S::Vector::zeroed(n + nq);
+        let (atol, n_controlled) = error_weights(
+            &config.tolerances.atol,
+            &config.quadratures,
+            n,
+            nq,
+            S::width(n, nq),
+        );
         let mut me = Self {
             problem,
             config: config.clone(),
             n,
+            nq,
             t: t0,
             y: zeros(),
             k: std::array::from_fn(|_| zeros()),
@@ -180,6 +216,8 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
             }),
             last_stage_failure: None,
             atol,
+            n_controlled,
+            quadratures_controlled: n_controlled > n,
             t_old: t0,
             h_old: 0.0,
             h: 0.0,
@@ -195,26 +233,46 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
         Ok(me)
     }
 
-    fn atol(&self, i: usize) -> f64 {
-        self.atol.as_slice()[i]
-    }
-
-    /// The dimension, a compile-time constant for [`Fixed<N>`].
+    /// The number of states, a compile-time constant for [`Fixed`].
     #[inline(always)]
     fn dim(&self) -> usize {
-        S::dim(self.n)
+        S::states(self.n)
     }
 
-    /// Evaluate the right-hand side into `k[stage]` at `(t, y_or_stage)`.
+    /// The vector width, a compile-time constant for [`Fixed`].
+    #[inline(always)]
+    fn width(&self) -> usize {
+        S::width(self.n, self.nq)
+    }
+
+    /// The lanes the error test reads: the states, and every lane where a quadrature is
+    /// controlled (the uncontrolled ones weigh nothing).
+    #[inline(always)]
+    fn error_width(&self) -> usize {
+        if self.quadratures_controlled {
+            self.width()
+        } else {
+            self.dim()
+        }
+    }
+
+    /// States and quadratures.
+    fn total(&self) -> usize {
+        self.n + self.nq
+    }
+
+    /// Evaluate f and g into `k[stage]` at `(t, y_or_stage)`.
     fn eval(&mut self, stage: usize, t: f64, use_stage: bool) -> Result<(), CallbackError> {
         self.stats.rhs_evals += 1;
+        let (n, nq) = (self.dim(), self.nq);
         let y = if use_stage {
             self.y_stage.as_slice()
         } else {
             self.y_new.as_slice()
         };
         let k = self.k[stage].as_mut_slice();
-        self.problem.rhs(t, y, k)?;
+        eval_rhs(&mut self.problem, t, y, k, n, nq)?;
+        let k = &k[..n + nq];
         if let Some(i) = k.iter().position(|v| !v.is_finite()) {
             return Err(CallbackError::Recoverable(format!(
                 "non-finite derivative dy[{i}]/dt = {}",
@@ -237,16 +295,25 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
     /// f(t, y) into k[0], and the first step size (Hairer's `HINIT` unless one was given).
     fn start(&mut self) -> Result<(), SolverError> {
         let t = self.t;
+        let (n, nq) = (self.dim(), self.nq);
         self.stats.rhs_evals += 1;
-        let rhs = self
-            .problem
-            .rhs(t, self.y.as_slice(), self.k[0].as_mut_slice());
+        let rhs = eval_rhs(
+            &mut self.problem,
+            t,
+            self.y.as_slice(),
+            self.k[0].as_mut_slice(),
+            n,
+            nq,
+        );
         rhs.map_err(|source| SolverError::Callback {
             what: "right-hand side",
             t,
             source,
         })?;
-        if self.k[0].as_slice().iter().any(|v| !v.is_finite()) {
+        if self.k[0].as_slice()[..n + nq]
+            .iter()
+            .any(|v| !v.is_finite())
+        {
             return Err(SolverError::NonFinite { t });
         }
         self.k1_fresh = true;
@@ -261,16 +328,25 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
     }
 
     /// Hairer's `HINIT`: an explicit Euler step estimates the second derivative, and the step
-    /// is chosen so that `h^5 · max(‖f‖, ‖y''‖) = 0.01`.
+    /// is chosen so that `h^5 · max(‖f‖, ‖y''‖) = 0.01`, in the norm of the error test (the
+    /// quadratures out of it weigh nothing).
     fn initial_step(&mut self) -> Result<f64, SolverError> {
-        let n = self.dim();
+        let (n, nq) = (self.dim(), self.nq);
+        let ew = self.error_width();
         let h_max = self.h_max();
+        let rtol = self.config.tolerances.rtol;
         let (mut dnf, mut dny) = (0.0, 0.0);
-        for i in 0..n {
-            let yi = self.y.as_slice()[i];
-            let sk = self.atol(i) + self.config.tolerances.rtol * yi.abs();
-            dnf += (self.k[0].as_slice()[i] / sk).powi(2);
-            dny += (yi / sk).powi(2);
+        {
+            let (y, k0, atol) = (
+                self.y.as_slice(),
+                self.k[0].as_slice(),
+                self.atol.as_slice(),
+            );
+            for i in 0..ew {
+                let sk = atol[i] + rtol * y[i].abs();
+                dnf += (k0[i] / sk).powi(2);
+                dny += (y[i] / sk).powi(2);
+            }
         }
         let mut h = if dnf <= 1e-10 || dny <= 1e-10 {
             1e-6
@@ -288,18 +364,31 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
         let t1 = self.t + h;
         self.stats.rhs_evals += 1;
         // k[1] is free before the first step: use it for f(t + h, y + h f).
-        let rhs = self
-            .problem
-            .rhs(t1, self.y_stage.as_slice(), self.k[1].as_mut_slice());
+        let rhs = eval_rhs(
+            &mut self.problem,
+            t1,
+            self.y_stage.as_slice(),
+            self.k[1].as_mut_slice(),
+            n,
+            nq,
+        );
         rhs.map_err(|source| SolverError::Callback {
             what: "right-hand side",
             t: t1,
             source,
         })?;
         let mut der2: f64 = 0.0;
-        for i in 0..n {
-            let sk = self.atol(i) + self.config.tolerances.rtol * self.y.as_slice()[i].abs();
-            der2 += ((self.k[1].as_slice()[i] - self.k[0].as_slice()[i]) / sk).powi(2);
+        {
+            let (y, k0, k1, atol) = (
+                self.y.as_slice(),
+                self.k[0].as_slice(),
+                self.k[1].as_slice(),
+                self.atol.as_slice(),
+            );
+            for i in 0..ew {
+                let sk = atol[i] + rtol * y[i].abs();
+                der2 += ((k1[i] - k0[i]) / sk).powi(2);
+            }
         }
         let der2 = der2.sqrt() / h;
         let der12 = der2.abs().max(dnf.sqrt());
@@ -319,15 +408,18 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
     /// norm (`None` when a stage evaluation failed recoverably).
     fn attempt(&mut self, h: f64) -> Result<Option<f64>, SolverError> {
         let t = self.t;
+        let (n, w) = (self.dim(), self.width());
         for s in 1..7 {
-            // y_s = y + h Σ_j a_sj k_j, as axpys over whole slices (no per-element indexing).
+            // y_s = y + h Σ_j a_sj k_j, as axpys over whole slices (no per-element indexing):
+            // the states of the stage points, every lane of the new solution.
             let target_is_stage = s < 6;
-            let dst = if target_is_stage {
-                self.y_stage.as_mut_slice()
+            let (dst, lanes) = if target_is_stage {
+                (self.y_stage.as_mut_slice(), n)
             } else {
-                self.y_new.as_mut_slice()
+                (self.y_new.as_mut_slice(), w)
             };
-            dst.copy_from_slice(self.y.as_slice());
+            let dst = &mut dst[..lanes];
+            dst.copy_from_slice(&self.y.as_slice()[..lanes]);
             for (j, a) in A[s].iter().enumerate().take(s) {
                 if *a != 0.0 {
                     let c = h * a;
@@ -354,7 +446,8 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
         }
         // Error estimate h Σ e_s k_s, weighted by atol + rtol max(|y|, |y_new|), into its own
         // buffer: the stiffness test still needs the stage-6 vector.
-        let y_err = self.y_err.as_mut_slice();
+        let ew = self.error_width();
+        let y_err = &mut self.y_err.as_mut_slice()[..ew];
         y_err.fill(0.0);
         for (s, ec) in E.iter().enumerate() {
             if *ec != 0.0 {
@@ -375,9 +468,10 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
             let r = h * e / sk;
             err += r * r;
         }
-        Ok(Some((err / self.n as f64).sqrt()))
+        Ok(Some((err / self.n_controlled as f64).sqrt()))
     }
 
+    /// DOPRI5's stiffness test on the states (quadratures have no dynamics of their own).
     fn stiffness_test(&mut self, h: f64) {
         let interval = self.config.stiffness_check_interval;
         if interval == 0 || !(self.stats.steps % interval == 0 || self.stiff_count > 0) {
@@ -426,7 +520,7 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
             r4.as_mut_slice(),
         );
         r0.copy_from_slice(y_old);
-        for i in 0..self.dim() {
+        for i in 0..self.width() {
             let ydiff = y1[i] - y_old[i];
             let bspl = h * k1_old[i] - ydiff;
             r1[i] = ydiff;
@@ -475,15 +569,15 @@ impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
     }
 
     fn y(&self) -> &[f64] {
-        self.y.as_slice()
+        &self.y.as_slice()[..self.total()]
     }
 
     fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
-        if y0.len() != self.n {
+        if y0.len() != self.total() {
             return Err(SolverError::invalid(
                 "y0",
                 format!("{} values", y0.len()),
-                format!("needs {}", self.n),
+                format!("needs {} (states, then quadratures)", self.total()),
             ));
         }
         if !t0.is_finite() {
@@ -499,7 +593,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
         self.t = t0;
         self.t_old = t0;
         self.h_old = 0.0;
-        self.y.as_mut_slice().copy_from_slice(y0);
+        self.y.as_mut_slice()[..y0.len()].copy_from_slice(y0);
         self.h = 0.0;
         self.fac_old = 1e-4;
         self.reject = false;
@@ -641,7 +735,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
             }
             taken += 1;
             if self.step()? == StepOutcome::StopTime {
-                y_out.copy_from_slice(self.y.as_slice());
+                y_out.copy_from_slice(self.y());
                 return Ok((self.t, StepOutcome::StopTime));
             }
         }
@@ -650,16 +744,17 @@ impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
     }
 
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
-        if out.len() != self.n {
+        let total = self.total();
+        if out.len() != total {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
         if t == self.t && k == 0 {
-            out.copy_from_slice(self.y.as_slice());
+            out.copy_from_slice(self.y());
             return Ok(());
         }
         if t == self.t && k == 1 && self.k1_fresh {
             // The derivative at the step's end is f(t, y) itself, held for FSAL.
-            out.copy_from_slice(self.k[0].as_slice());
+            out.copy_from_slice(&self.k[0].as_slice()[..total]);
             return Ok(());
         }
         let (lo, hi) = (self.t_old, self.t);
@@ -676,14 +771,14 @@ impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
         let r: [&[f64]; 5] = std::array::from_fn(|j| cache.rcont[j].as_slice());
         match k {
             0 => {
-                for i in 0..self.dim() {
+                for i in 0..total {
                     out[i] =
                         r[0][i] + s * (r[1][i] + s1 * (r[2][i] + s * (r[3][i] + s1 * r[4][i])));
                 }
             }
             1 => {
                 // d/dt of the nested form above, from the inside out.
-                for i in 0..self.dim() {
+                for i in 0..total {
                     let a = r[3][i] + s1 * r[4][i];
                     let da = -r[4][i];
                     let b = r[2][i] + s * a;
@@ -710,7 +805,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
         if !self.k1_fresh {
             self.start()?;
         }
-        Ok(self.k[0].as_slice())
+        Ok(&self.k[0].as_slice()[..self.n])
     }
 
     fn last_step_start(&self) -> f64 {

@@ -7,9 +7,19 @@
 //! restart therefore costs nothing beyond a first step size: no history to rebuild, no order
 //! to climb back up. Stiff and non-stiff parts are treated alike.
 //!
-//! Storage is generic ([`crate::storage`]): [`Rodas::new_fixed`] keeps every vector and the
-//! n × n matrices in arrays of a const-generic size N (no heap allocation in a step, loops of
-//! known length), [`Rodas::new`] keeps them on the heap for any n. The arithmetic is the same.
+//! Quadratures ([`OdeSystem::num_quadratures`]) are integrated natively: the stage equations
+//! are those of the whole system `(y, Q)' = (f, g)`, whose Jacobian has zero columns for the
+//! quadratures, so the LU is only n × n and each quadrature's increment follows from the
+//! states' by one multiply-add per state (∂g/∂y and ∂g/∂t from the problem where it has
+//! them, forward differences otherwise). The quadratures enter the error test (and the
+//! initial-step heuristic) only as [`RodasConfig::quadratures`] says. With every quadrature
+//! under control the arithmetic is that of the quadratures integrated as states, operation
+//! for operation.
+//!
+//! Storage is generic ([`crate::storage`]): [`Rodas::new_fixed`] and [`Rodas::with_storage`]
+//! keep every vector and matrix in arrays of const-generic sizes (no heap allocation in a
+//! step, loops of known length), [`Rodas::new`] keeps them on the heap for any n. The
+//! arithmetic is the same.
 //!
 //! The step-size control follows Hairer's `rodas.f`: the error of the embedded solution in
 //! Hairer's weighted RMS norm, `h_new = h / clamp(err^(1/5) / 0.9, 1/6, 5)` (so
@@ -29,13 +39,15 @@ mod tableau;
 
 pub use tableau::{DENSE_ORDER, EMBEDDED_ORDER, ORDER};
 
-use nalgebra::DMatrixViewMut;
+use std::cell::RefCell;
+
+use nalgebra::{Const, DMatrixViewMut, Dyn};
 
 use crate::ode::{
-    BackendFailure, CallbackError, Integrator, OdeSystem, SolverError, Stats, StepControl,
-    StepOutcome, Tolerances,
+    BackendFailure, CallbackError, Integrator, OdeSystem, QuadratureControl, SolverError, Stats,
+    StepControl, StepOutcome, Tolerances,
 };
-use crate::storage::{Buffer, Fixed, Heap, IndexBuffer, Storage};
+use crate::storage::{Buffer, Fixed, Heap, IndexBuffer, Storage, error_weights, eval_rhs};
 use tableau::{A, C, D, GAMMA, H, NODES, STAGES};
 
 const UROUND: f64 = f64::EPSILON;
@@ -56,6 +68,8 @@ pub struct RodasConfig {
     /// Gustafsson's predictive controller on accepted steps (`rodas.f`'s default); without
     /// it the step follows the error of the current step alone.
     pub predictive: bool,
+    /// Error control of the problem's quadratures (off: they never shrink a step).
+    pub quadratures: QuadratureControl,
 }
 
 impl Default for RodasConfig {
@@ -67,13 +81,15 @@ impl Default for RodasConfig {
             fac_min: 0.2,
             fac_max: 6.0,
             predictive: true,
+            quadratures: QuadratureControl::Off,
         }
     }
 }
 
 impl RodasConfig {
-    fn validate(&self, n: usize) -> Result<(), SolverError> {
+    fn validate(&self, n: usize, nq: usize) -> Result<(), SolverError> {
         self.tolerances.validate(n)?;
+        self.quadratures.validate(nq)?;
         self.step.validate()?;
         for (name, v) in [("safety", self.safety), ("fac_min", self.fac_min)] {
             if !(v.is_finite() && v > 0.0 && v < 1.0) {
@@ -92,26 +108,31 @@ impl RodasConfig {
 }
 
 /// The Rodas5P integrator over a problem `P`, with vectors in storage `S`
-/// ([`Heap`] by default; [`Fixed<N>`] through [`Rodas::new_fixed`]).
+/// ([`Heap`] by default; [`Fixed<N>`] through [`Rodas::new_fixed`], any [`Fixed<S, W>`]
+/// through [`Rodas::with_storage`]).
 pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
     problem: P,
     config: RodasConfig,
+    /// States and quadratures.
     n: usize,
+    nq: usize,
     t: f64,
+    /// States then quadratures (then zero padding, in fixed storage).
     y: S::Vector,
-    /// f(t, y) at the current point, valid while `f_fresh`.
+    /// f(t, y) and g(t, y) at the current point, valid while `f_fresh`.
     f: S::Vector,
     f_fresh: bool,
-    /// ∂f/∂t and ∂f/∂y at the start of the step being attempted.
+    /// ∂f/∂t and ∂g/∂t, and the state columns of ∂(f, g)/∂y (leading dimension the vector
+    /// width), at the start of the step being attempted.
     dfdt: S::Vector,
-    jac: S::Matrix,
+    jac: S::Jacobian,
     /// The factors of W's block on the active columns (r × r, leading dimension r).
     lu: S::Matrix,
     pivots: S::Pivots,
-    /// Columns of J that are not identically zero at this step (`active[..n_active]`), and
-    /// the rest (`passive[..n - n_active]`): a state no right-hand side depends on (a
-    /// quadrature) has `W[:, q] = e_q / (hγ)`, so its increment follows from the active ones
-    /// without entering the factorisation.
+    /// State columns of J that are not identically zero at this step (`active[..n_active]`),
+    /// and the rest (`passive[..n - n_active]`). A component nothing depends on — a passive
+    /// state, or any quadrature — has `W[:, q] = e_q / (hγ)`, so its increment follows from
+    /// the active ones by one multiply-add each, without entering the factorisation.
     active: S::Pivots,
     passive: S::Pivots,
     n_active: usize,
@@ -122,13 +143,20 @@ pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
     /// Stage increments u_i; those of the last accepted step stay for the dense output
     /// until the next attempt.
     u: [S::Vector; STAGES],
-    /// Stage point, stage right-hand side.
+    /// Stage point (its states; every lane at the last stage), stage f and g.
     stage_y: S::Vector,
     stage_f: S::Vector,
     y_new: S::Vector,
     /// y at the start of the last accepted step.
     y_old: S::Vector,
+    /// Absolute tolerance per lane; infinite for a quadrature out of the error test.
     atol: S::Vector,
+    /// Components in the error test: the states and the controlled quadratures.
+    n_controlled: usize,
+    quadratures_controlled: bool,
+    /// The dense output's `k_r = Σ_s H_rs u_s` of the last accepted step, computed on the
+    /// first request.
+    dense: RefCell<DenseCache<S::Vector>>,
     t_old: f64,
     /// Size of the last accepted step; 0 while there is none to interpolate on.
     h_old: f64,
@@ -142,16 +170,24 @@ pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
     stats: Stats,
 }
 
+#[derive(Debug, Clone)]
+struct DenseCache<V> {
+    k: [V; 3],
+    ready: bool,
+}
+
 impl<P: OdeSystem> Rodas<P, Heap> {
-    /// Create an integrator for `problem` from `(t0, y0)`, any dimension, on the heap.
+    /// Create an integrator for `problem` from `(t0, y0)` (the states, then the
+    /// quadratures), any dimension, on the heap.
     pub fn new(problem: P, t0: f64, y0: &[f64], config: &RodasConfig) -> Result<Self, SolverError> {
         Self::build(problem, t0, y0, config)
     }
 }
 
 impl<P: OdeSystem, const N: usize> Rodas<P, Fixed<N>> {
-    /// Create an integrator for a problem of exactly `N` states from `(t0, y0)`, with every
-    /// vector and matrix in arrays of length N (no heap allocation while stepping).
+    /// Create an integrator for a problem of exactly `N` states and no quadratures from
+    /// `(t0, y0)`, with every vector and matrix in arrays of length N (no heap allocation
+    /// while stepping).
     pub fn new_fixed(
         problem: P,
         t0: f64,
@@ -170,9 +206,25 @@ enum StageFailure {
     Fatal(SolverError),
 }
 
+fn callback(what: &'static str, t: f64) -> impl FnOnce(CallbackError) -> SolverError {
+    move |source| SolverError::Callback { what, t, source }
+}
+
 impl<P: OdeSystem, S: Storage> Rodas<P, S> {
+    /// Create an integrator in storage `S` (for [`Fixed<S, W>`]: exactly S states, and
+    /// states plus quadratures at most W) from `(t0, y0)`, `y0` the states then the
+    /// quadratures.
+    pub fn with_storage(
+        problem: P,
+        t0: f64,
+        y0: &[f64],
+        config: &RodasConfig,
+    ) -> Result<Self, SolverError> {
+        Self::build(problem, t0, y0, config)
+    }
+
     fn build(problem: P, t0: f64, y0: &[f64], config: &RodasConfig) -> Result<Self, SolverError> {
-        let n = problem.dim();
+        let (n, nq) = (problem.dim(), problem.num_quadratures());
         if n == 0 {
             return Err(SolverError::invalid(
                 "dimension",
@@ -180,31 +232,31 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
                 "the problem has no states",
             ));
         }
-        if let Some(fixed) = S::FIXED
-            && fixed != n
+        if let Some((s, w)) = S::FIXED
+            && !S::fits(n, nq)
         {
             return Err(SolverError::invalid(
                 "dimension",
-                n,
-                format!("this integrator holds exactly {fixed} states"),
+                format!("{n} states and {nq} quadratures"),
+                format!("this integrator holds exactly {s} states and {w} values"),
             ));
         }
-        config.validate(n)?;
-        let v = || S::Vector::zeroed(n);
-        let mut atol = v();
-        for (i, a) in atol.as_mut_slice().iter_mut().enumerate() {
-            *a = config.tolerances.atol.get(i);
-        }
+        config.validate(n, nq)?;
+        let width = S::width(n, nq);
+        let v = || S::Vector::zeroed(width);
+        let (atol, n_controlled) =
+            error_weights(&config.tolerances.atol, &config.quadratures, n, nq, width);
         let mut me = Rodas {
             problem,
             config: config.clone(),
             n,
+            nq,
             t: t0,
             y: v(),
             f: v(),
             f_fresh: false,
             dfdt: v(),
-            jac: S::Matrix::zeroed(n * n),
+            jac: S::Jacobian::zeroed(width * n),
             lu: S::Matrix::zeroed(n * n),
             pivots: S::Pivots::zeroed(n),
             active: S::Pivots::zeroed(n),
@@ -218,6 +270,12 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             y_new: v(),
             y_old: v(),
             atol,
+            n_controlled,
+            quadratures_controlled: n_controlled > n,
+            dense: RefCell::new(DenseCache {
+                k: std::array::from_fn(|_| v()),
+                ready: false,
+            }),
             t_old: t0,
             h_old: 0.0,
             h: 0.0,
@@ -231,24 +289,48 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         Ok(me)
     }
 
-    /// The dimension, a compile-time constant for [`Fixed<N>`].
+    /// The number of states, a compile-time constant for [`Fixed`].
     #[inline(always)]
     fn dim(&self) -> usize {
-        S::dim(self.n)
+        S::states(self.n)
     }
 
-    /// f(t, y) into `self.f`, counted.
+    /// The vector width, a compile-time constant for [`Fixed`].
+    #[inline(always)]
+    fn width(&self) -> usize {
+        S::width(self.n, self.nq)
+    }
+
+    /// The lanes the error test reads: the states, and every lane where a quadrature is
+    /// controlled (the uncontrolled ones weigh nothing).
+    #[inline(always)]
+    fn error_width(&self) -> usize {
+        if self.quadratures_controlled {
+            self.width()
+        } else {
+            self.dim()
+        }
+    }
+
+    /// States and quadratures.
+    fn total(&self) -> usize {
+        self.n + self.nq
+    }
+
+    /// f(t, y) and g(t, y) into `self.f`, counted.
     fn eval_f(&mut self) -> Result<(), SolverError> {
-        let t = self.t;
+        let (t, n, nq) = (self.t, self.dim(), self.nq);
         self.stats.rhs_evals += 1;
-        self.problem
-            .rhs(t, self.y.as_slice(), self.f.as_mut_slice())
-            .map_err(|source| SolverError::Callback {
-                what: "right-hand side",
-                t,
-                source,
-            })?;
-        if self.f.as_slice().iter().any(|v| !v.is_finite()) {
+        eval_rhs(
+            &mut self.problem,
+            t,
+            self.y.as_slice(),
+            self.f.as_mut_slice(),
+            n,
+            nq,
+        )
+        .map_err(callback("right-hand side", t))?;
+        if self.f.as_slice()[..n + nq].iter().any(|v| !v.is_finite()) {
             return Err(SolverError::NonFinite { t });
         }
         self.f_fresh = true;
@@ -266,15 +348,16 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
     }
 
     /// Hairer's `HINIT` (order 5): an explicit Euler step estimates the second derivative,
-    /// and `h^5 · max(‖f‖, ‖y''‖) = 0.01`. Uses `stage_y` and `stage_f` as scratch.
+    /// and `h^5 · max(‖f‖, ‖y''‖) = 0.01`, in the norm of the error test (the quadratures out
+    /// of it weigh nothing). Uses `stage_y` and `stage_f` as scratch.
     fn initial_step(&mut self) -> Result<f64, SolverError> {
-        let n = self.dim();
+        let (n, nq, ew) = (self.dim(), self.nq, self.error_width());
         let rtol = self.config.tolerances.rtol;
         let h_max = self.h_max();
         let (mut dnf, mut dny) = (0.0, 0.0);
         {
             let (y, f, atol) = (self.y.as_slice(), self.f.as_slice(), self.atol.as_slice());
-            for i in 0..n {
+            for i in 0..ew {
                 let sk = atol[i] + rtol * y[i].abs();
                 dnf += (f[i] / sk).powi(2);
                 dny += (y[i] / sk).powi(2);
@@ -298,13 +381,15 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         }
         let t1 = self.t + h;
         self.stats.rhs_evals += 1;
-        self.problem
-            .rhs(t1, self.stage_y.as_slice(), self.stage_f.as_mut_slice())
-            .map_err(|source| SolverError::Callback {
-                what: "right-hand side",
-                t: t1,
-                source,
-            })?;
+        eval_rhs(
+            &mut self.problem,
+            t1,
+            self.stage_y.as_slice(),
+            self.stage_f.as_mut_slice(),
+            n,
+            nq,
+        )
+        .map_err(callback("right-hand side", t1))?;
         let mut der2: f64 = 0.0;
         {
             let (y, f, f1, atol) = (
@@ -313,7 +398,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
                 self.stage_f.as_slice(),
                 self.atol.as_slice(),
             );
-            for i in 0..n {
+            for i in 0..ew {
                 let sk = atol[i] + rtol * y[i].abs();
                 der2 += ((f1[i] - f[i]) / sk).powi(2);
             }
@@ -323,7 +408,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         let h1 = if der12 <= 1e-15 {
             (h.abs() * 1e-3).max(1e-6)
         } else {
-            (0.01 / der12).powf(1.0 / 5.0)
+            (0.01 / der12).powf(1.0 / (ORDER as f64))
         };
         let h = (100.0 * h.abs()).min(h1).min(h_max);
         if !(h.is_finite() && h > 0.0) {
@@ -332,65 +417,106 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         Ok(h)
     }
 
-    /// ∂f/∂y and ∂f/∂t at the current point (f is fresh).
+    /// ∂(f, g)/∂y and ∂(f, g)/∂t at the current point (f is fresh): analytic where the problem
+    /// has them, forward differences (one evaluation per state column, one in t) for the
+    /// parts it lacks.
     fn differentiate(&mut self) -> Result<(), SolverError> {
-        let n = self.dim();
+        let (n, nq, w) = (self.dim(), self.nq, self.width());
         let t = self.t;
         self.stats.jac_evals += 1;
+        let (has_jac, has_qjac) = (
+            self.problem.has_jacobian(),
+            nq == 0 || self.problem.has_quadrature_jacobian(),
+        );
         let jac = self.jac.as_mut_slice();
         jac.fill(0.0);
-        if self.problem.has_jacobian() {
-            let view = DMatrixViewMut::from_slice(jac, n, n);
+        if has_jac {
+            let view = DMatrixViewMut::from_slice_with_strides_generic(
+                jac,
+                Dyn(n),
+                Dyn(n),
+                Const::<1>,
+                Dyn(w),
+            );
             self.problem
-                .jacobian(t, self.y.as_slice(), self.f.as_slice(), view)
-                .map_err(|source| SolverError::Callback {
-                    what: "Jacobian",
-                    t,
-                    source,
-                })?;
-        } else {
-            // rodas.f's forward differences, column by column.
+                .jacobian(t, &self.y.as_slice()[..n], &self.f.as_slice()[..n], view)
+                .map_err(callback("Jacobian", t))?;
+        }
+        if nq > 0 && has_qjac {
+            let view = DMatrixViewMut::from_slice_with_strides_generic(
+                &mut jac[n..],
+                Dyn(nq),
+                Dyn(n),
+                Const::<1>,
+                Dyn(w),
+            );
+            self.problem
+                .quadrature_jacobian(t, &self.y.as_slice()[..n], view)
+                .map_err(callback("quadrature Jacobian", t))?;
+        }
+        if !(has_jac && has_qjac) {
+            // rodas.f's forward differences, column by column: one evaluation of f and g
+            // where ∂f/∂y is missing, of g alone where only ∂g/∂y is.
+            let rows = if has_jac { n..n + nq } else { 0..n + nq };
             let y = self.y.as_mut_slice();
             for col in 0..n {
                 let saved = y[col];
                 let delta = (UROUND * saved.abs().max(1e-5)).sqrt();
                 y[col] = saved + delta;
                 self.stats.ls_rhs_evals += 1;
-                let r = self.problem.rhs(t, y, self.stage_f.as_mut_slice());
+                let fp = self.stage_f.as_mut_slice();
+                let r = if has_jac {
+                    self.problem.quadrature_rhs(t, &y[..n], &mut fp[n..n + nq])
+                } else {
+                    eval_rhs(&mut self.problem, t, y, fp, n, nq)
+                };
                 y[col] = saved;
-                r.map_err(|source| SolverError::Callback {
-                    what: "right-hand side",
-                    t,
-                    source,
-                })?;
+                r.map_err(callback("right-hand side", t))?;
                 let (fp, f0) = (self.stage_f.as_slice(), self.f.as_slice());
-                for row in 0..n {
-                    jac[col * n + row] = (fp[row] - f0[row]) / delta;
+                for row in rows.clone() {
+                    jac[col * w + row] = (fp[row] - f0[row]) / delta;
                 }
             }
         }
+        let (has_dt, has_qdt) = (
+            self.problem.has_time_derivative(),
+            nq == 0 || self.problem.has_quadrature_time_derivative(),
+        );
         let dfdt = self.dfdt.as_mut_slice();
         dfdt.fill(0.0);
-        if self.problem.has_time_derivative() {
+        if has_dt {
             self.problem
-                .time_derivative(t, self.y.as_slice(), self.f.as_slice(), dfdt)
-                .map_err(|source| SolverError::Callback {
-                    what: "time derivative",
+                .time_derivative(
                     t,
-                    source,
-                })?;
-        } else {
-            let delta = (UROUND * t.abs().max(1e-5)).sqrt();
-            self.stats.ls_rhs_evals += 1;
+                    &self.y.as_slice()[..n],
+                    &self.f.as_slice()[..n],
+                    &mut dfdt[..n],
+                )
+                .map_err(callback("time derivative", t))?;
+        }
+        if nq > 0 && has_qdt {
             self.problem
-                .rhs(t + delta, self.y.as_slice(), self.stage_f.as_mut_slice())
-                .map_err(|source| SolverError::Callback {
-                    what: "right-hand side",
-                    t: t + delta,
-                    source,
-                })?;
+                .quadrature_time_derivative(t, &self.y.as_slice()[..n], &mut dfdt[n..n + nq])
+                .map_err(callback("quadrature time derivative", t))?;
+        }
+        if !(has_dt && has_qdt) {
+            let delta = (UROUND * t.abs().max(1e-5)).sqrt();
+            let rows = match (has_dt, has_qdt) {
+                (true, _) => n..n + nq,
+                (false, true) => 0..n,
+                (false, false) => 0..n + nq,
+            };
+            self.stats.ls_rhs_evals += 1;
+            let (y, fp) = (self.y.as_slice(), self.stage_f.as_mut_slice());
+            if has_dt {
+                self.problem
+                    .quadrature_rhs(t + delta, &y[..n], &mut fp[n..n + nq])
+            } else {
+                eval_rhs(&mut self.problem, t + delta, y, fp, n, nq)
+            }
+            .map_err(callback("right-hand side", t + delta))?;
             let (fp, f0) = (self.stage_f.as_slice(), self.f.as_slice());
-            for i in 0..n {
+            for i in rows {
                 dfdt[i] = (fp[i] - f0[i]) / delta;
             }
         }
@@ -405,7 +531,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         );
         let (mut r, mut q) = (0, 0);
         for col in 0..n {
-            if jac[col * n..(col + 1) * n].iter().any(|v| *v != 0.0) {
+            if jac[col * w..(col + 1) * w].iter().any(|v| *v != 0.0) {
                 active[r] = col;
                 r += 1;
             } else {
@@ -419,38 +545,98 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
 
     /// W = I/(hγ) − J restricted to the active columns (and rows), factored into `lu`.
     fn factor_w(&mut self, h: f64) -> Result<(), lu::Singular> {
-        let n = self.dim();
-        let r = self.n_active;
+        let (n, w) = (self.dim(), self.width());
         self.h_gamma = h * GAMMA;
+        self.stats.ls_setups += 1;
         let diag = 1.0 / self.h_gamma;
-        let (jac, w, active) = (
+        let (jac, lu_, pivots, active) = (
             self.jac.as_slice(),
             self.lu.as_mut_slice(),
-            &self.active.as_slice()[..r],
+            self.pivots.as_mut_slice(),
+            self.active.as_slice(),
         );
+        // Every state active (the usual case): an n × n block of compile-time size.
+        if self.n_active == n {
+            Self::factor_block(jac, w, &active[..n], diag, lu_, pivots)
+        } else {
+            Self::factor_block(jac, w, &active[..self.n_active], diag, lu_, pivots)
+        }
+    }
+
+    #[inline(always)]
+    fn factor_block(
+        jac: &[f64],
+        w: usize,
+        active: &[usize],
+        diag: f64,
+        lu_: &mut [f64],
+        pivots: &mut [usize],
+    ) -> Result<(), lu::Singular> {
+        let r = active.len();
         for (b, &col) in active.iter().enumerate() {
             for (a, &row) in active.iter().enumerate() {
-                w[b * r + a] = -jac[col * n + row];
+                lu_[b * r + a] = -jac[col * w + row];
             }
-            w[b * r + b] += diag;
+            lu_[b * r + b] += diag;
         }
-        self.stats.ls_setups += 1;
-        lu::factor(&mut w[..r * r], r, &mut self.pivots.as_mut_slice()[..r])
+        lu::factor(&mut lu_[..r * r], r, &mut pivots[..r])
     }
 
     /// Solve W x = b in place: the active block through its LU factors, then each passive
-    /// component from `(1/(hγ)) x_q − Σ_active J_qj x_j = b_q`.
+    /// state and each quadrature from `(1/(hγ)) x_q − Σ_active J_qj x_j = b_q`.
     #[inline(always)]
-    fn solve_w(
-        n: usize,
-        r: usize,
-        h_gamma: f64,
-        (lu_, pivots, active, passive): (&[f64], &[usize], &[usize], &[usize]),
+    fn solve_w(&mut self, stage: usize) {
+        let (n, w, r) = (self.dim(), self.width(), self.n_active);
+        let b = self.u[stage].as_mut_slice();
+        let (jac, lu_, pivots, active, passive, reduced) = (
+            self.jac.as_slice(),
+            self.lu.as_slice(),
+            self.pivots.as_slice(),
+            self.active.as_slice(),
+            self.passive.as_slice(),
+            self.reduced.as_mut_slice(),
+        );
+        if r == n {
+            Self::solve_block(
+                jac,
+                w,
+                n,
+                (lu_, pivots),
+                &active[..n],
+                &[],
+                reduced,
+                self.h_gamma,
+                b,
+            );
+        } else {
+            Self::solve_block(
+                jac,
+                w,
+                n,
+                (lu_, pivots),
+                &active[..r],
+                &passive[..n - r],
+                reduced,
+                self.h_gamma,
+                b,
+            );
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn solve_block(
         jac: &[f64],
+        w: usize,
+        n: usize,
+        (lu_, pivots): (&[f64], &[usize]),
+        active: &[usize],
+        passive: &[usize],
         reduced: &mut [f64],
+        h_gamma: f64,
         b: &mut [f64],
     ) {
-        let (active, passive) = (&active[..r], &passive[..n - r]);
+        let r = active.len();
         let x = &mut reduced[..r];
         for (xa, &col) in x.iter_mut().zip(active) {
             *xa = b[col];
@@ -459,9 +645,22 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         for &q in passive {
             let mut acc = b[q];
             for (xa, &col) in x.iter().zip(active) {
-                acc += jac[col * n + q] * xa;
+                acc += jac[col * w + q] * xa;
             }
             b[q] = h_gamma * acc;
+        }
+        // The quadrature rows (and the zero padding), lane by lane in the same order.
+        if n < w {
+            let bq = &mut b[n..w];
+            for (xa, &col) in x.iter().zip(active) {
+                let jq = &jac[col * w + n..col * w + w];
+                for (bi, ji) in bq.iter_mut().zip(jq) {
+                    *bi += ji * xa;
+                }
+            }
+            for bi in bq.iter_mut() {
+                *bi *= h_gamma;
+            }
         }
         for (xa, &col) in x.iter().zip(active) {
             b[col] = *xa;
@@ -470,26 +669,32 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
 
     /// The eight stages of a step of size `h` into `u`, and the new solution into `y_new`.
     fn stages(&mut self, h: f64) -> Result<(), StageFailure> {
-        let n = self.dim();
+        let (n, nq, w) = (self.dim(), self.nq, self.width());
         let t = self.t;
         let inv_h = 1.0 / h;
         for s in 0..STAGES {
             // The right-hand side of stage s, built in `stage_f`.
             if s > 0 {
-                let ys = self.stage_y.as_mut_slice();
-                ys.copy_from_slice(self.y.as_slice());
+                // The stage point's states; every lane at the last stage, whose point plus
+                // u_8 is the new solution.
+                let lanes = if s == STAGES - 1 { w } else { n };
+                let ys = &mut self.stage_y.as_mut_slice()[..lanes];
+                ys.copy_from_slice(&self.y.as_slice()[..lanes]);
                 for (a, uj) in A[s].iter().zip(&self.u).take(s) {
-                    let (a, uj) = (*a, uj.as_slice());
-                    for i in 0..n {
-                        ys[i] += a * uj[i];
+                    for (yi, ui) in ys.iter_mut().zip(uj.as_slice()) {
+                        *yi += a * ui;
                     }
                 }
                 let ts = t + NODES[s] * h;
                 self.stats.rhs_evals += 1;
-                match self
-                    .problem
-                    .rhs(ts, self.stage_y.as_slice(), self.stage_f.as_mut_slice())
-                {
+                match eval_rhs(
+                    &mut self.problem,
+                    ts,
+                    self.stage_y.as_slice(),
+                    self.stage_f.as_mut_slice(),
+                    n,
+                    nq,
+                ) {
                     Ok(()) => {}
                     Err(e @ CallbackError::Recoverable(_)) => {
                         return Err(StageFailure::Recoverable(ts, e));
@@ -502,79 +707,83 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
                         }));
                     }
                 }
-                if let Some(i) = self.stage_f.as_slice().iter().position(|v| !v.is_finite()) {
-                    let v = self.stage_f.as_slice()[i];
+                let fs = &self.stage_f.as_slice()[..n + nq];
+                if let Some(i) = fs.iter().position(|v| !v.is_finite()) {
                     return Err(StageFailure::Recoverable(
                         ts,
                         CallbackError::Recoverable(format!(
-                            "non-finite derivative dy[{i}]/dt = {v}"
+                            "non-finite derivative dy[{i}]/dt = {}",
+                            fs[i]
                         )),
                     ));
                 }
-            } else {
-                self.stage_f
-                    .as_mut_slice()
-                    .copy_from_slice(self.f.as_slice());
             }
-            let (before, rest) = self.u.split_at_mut(s);
-            let us = rest[0].as_mut_slice();
-            let fs = self.stage_f.as_slice();
-            let hd = h * D[s];
-            let dfdt = self.dfdt.as_slice();
-            for i in 0..n {
-                us[i] = fs[i] + hd * dfdt[i];
-            }
-            for (j, uj) in before.iter().enumerate() {
-                let c = C[s][j] * inv_h;
-                let uj = uj.as_slice();
-                for i in 0..n {
-                    us[i] += c * uj[i];
+            {
+                let (before, rest) = self.u.split_at_mut(s);
+                let us = &mut rest[0].as_mut_slice()[..w];
+                let fs = if s == 0 {
+                    self.f.as_slice()
+                } else {
+                    self.stage_f.as_slice()
+                };
+                let hd = h * D[s];
+                for ((ui, fi), di) in us.iter_mut().zip(fs).zip(self.dfdt.as_slice()) {
+                    *ui = fi + hd * di;
+                }
+                for (j, uj) in before.iter().enumerate() {
+                    let c = C[s][j] * inv_h;
+                    for (ui, uji) in us.iter_mut().zip(uj.as_slice()) {
+                        *ui += c * uji;
+                    }
                 }
             }
-            Self::solve_w(
-                n,
-                self.n_active,
-                self.h_gamma,
-                (
-                    self.lu.as_slice(),
-                    self.pivots.as_slice(),
-                    self.active.as_slice(),
-                    self.passive.as_slice(),
-                ),
-                self.jac.as_slice(),
-                self.reduced.as_mut_slice(),
-                us,
-            );
+            self.solve_w(s);
         }
         // Stiffly accurate: the last stage point plus the last increment.
         let (ys, yn, last) = (
-            self.stage_y.as_slice(),
-            self.y_new.as_mut_slice(),
+            &self.stage_y.as_slice()[..w],
+            &mut self.y_new.as_mut_slice()[..w],
             self.u[STAGES - 1].as_slice(),
         );
-        for i in 0..n {
-            yn[i] = ys[i] + last[i];
+        for ((yni, yi), li) in yn.iter_mut().zip(ys).zip(last) {
+            *yni = yi + li;
         }
         Ok(())
     }
 
-    /// Hairer's weighted RMS norm of the error estimate `u_8`.
+    /// Hairer's weighted RMS norm of the error estimate `u_8`, over the states and the
+    /// controlled quadratures.
     fn error_norm(&self) -> f64 {
-        let n = self.dim();
+        let ew = self.error_width();
         let rtol = self.config.tolerances.rtol;
         let (y0, y1, e, atol) = (
-            self.y.as_slice(),
+            &self.y.as_slice()[..ew],
             self.y_new.as_slice(),
             self.u[STAGES - 1].as_slice(),
             self.atol.as_slice(),
         );
         let mut sum = 0.0;
-        for i in 0..n {
-            let sk = atol[i] + rtol * y0[i].abs().max(y1[i].abs());
-            let r = e[i] / sk;
+        for (((y0, y1), e), a) in y0.iter().zip(y1).zip(e).zip(atol) {
+            let sk = a + rtol * y0.abs().max(y1.abs());
+            let r = e / sk;
             sum += r * r;
         }
-        (sum / n as f64).sqrt()
+        (sum / self.n_controlled as f64).sqrt()
+    }
+
+    /// The dense output's `k_r = Σ_s H_rs u_s`, lane by lane.
+    fn fill_dense_output(&self, cache: &mut DenseCache<S::Vector>) {
+        let w = self.width();
+        for (k, hr) in cache.k.iter_mut().zip(&H) {
+            let k = &mut k.as_mut_slice()[..w];
+            k.fill(0.0);
+            for (h, us) in hr.iter().zip(&self.u) {
+                for (ki, ui) in k.iter_mut().zip(us.as_slice()) {
+                    *ki += h * ui;
+                }
+            }
+        }
+        cache.ready = true;
     }
 
     fn singular_failure(&self, column: usize) -> SolverError {
@@ -611,15 +820,15 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
     }
 
     fn y(&self) -> &[f64] {
-        self.y.as_slice()
+        &self.y.as_slice()[..self.total()]
     }
 
     fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
-        if y0.len() != self.n {
+        if y0.len() != self.total() {
             return Err(SolverError::invalid(
                 "y0",
                 format!("{} values", y0.len()),
-                format!("needs {}", self.n),
+                format!("needs {} (states, then quadratures)", self.total()),
             ));
         }
         if !t0.is_finite() {
@@ -635,7 +844,8 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         self.t = t0;
         self.t_old = t0;
         self.h_old = 0.0;
-        self.y.as_mut_slice().copy_from_slice(y0);
+        self.dense.get_mut().ready = false;
+        self.y.as_mut_slice()[..y0.len()].copy_from_slice(y0);
         self.f_fresh = false;
         self.h = 0.0;
         self.h_acc = 0.0;
@@ -680,6 +890,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         }
         // Attempts overwrite the increments the dense output reads.
         self.h_old = 0.0;
+        self.dense.get_mut().ready = false;
         self.differentiate()?;
         let expo = 1.0 / (EMBEDDED_ORDER as f64 + 1.0);
         let safe = self.config.safety;
@@ -807,7 +1018,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
             }
             taken += 1;
             if self.step()? == StepOutcome::StopTime {
-                y_out.copy_from_slice(self.y.as_slice());
+                y_out.copy_from_slice(self.y());
                 return Ok((self.t, StepOutcome::StopTime));
             }
         }
@@ -816,16 +1027,16 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
     }
 
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
-        let n = self.dim();
-        if out.len() != self.n {
+        let total = self.total();
+        if out.len() != total {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
         if t == self.t && k == 0 {
-            out.copy_from_slice(self.y.as_slice());
+            out.copy_from_slice(self.y());
             return Ok(());
         }
         if t == self.t && k == 1 && self.f_fresh {
-            out.copy_from_slice(self.f.as_slice());
+            out.copy_from_slice(&self.f.as_slice()[..total]);
             return Ok(());
         }
         let (lo, hi) = (self.t_old, self.t);
@@ -839,24 +1050,22 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
                 "Rodas5P dense output gives k = 0 or 1",
             ));
         }
+        let mut cache = self.dense.borrow_mut();
+        if !cache.ready {
+            self.fill_dense_output(&mut cache);
+        }
         let h = self.h_old;
         let th = (t - self.t_old) / h;
         let th1 = 1.0 - th;
         let (y0, y1) = (self.y_old.as_slice(), self.y.as_slice());
-        for i in 0..n {
-            // k_r = Σ_s H_rs u_s, component i.
-            let mut kr = [0.0; 3];
-            for (s, us) in self.u.iter().enumerate() {
-                let v = us.as_slice()[i];
-                kr[0] += H[0][s] * v;
-                kr[1] += H[1][s] * v;
-                kr[2] += H[2][s] * v;
-            }
-            let q = kr[0] + th * (kr[1] + th * kr[2]);
+        let [k0, k1, k2] = &cache.k;
+        let (k0, k1, k2) = (k0.as_slice(), k1.as_slice(), k2.as_slice());
+        for i in 0..total {
+            let q = k0[i] + th * (k1[i] + th * k2[i]);
             out[i] = if k == 0 {
                 th1 * y0[i] + th * (y1[i] + th1 * q)
             } else {
-                let dq = kr[1] + 2.0 * th * kr[2];
+                let dq = k1[i] + 2.0 * th * k2[i];
                 (y1[i] - y0[i] + (1.0 - 2.0 * th) * q + th * th1 * dq) / h
             };
         }
@@ -869,7 +1078,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         if !self.f_fresh {
             self.eval_f()?;
         }
-        Ok(self.f.as_slice())
+        Ok(&self.f.as_slice()[..self.n])
     }
 
     fn last_step_start(&self) -> f64 {

@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
 use crate::ode::{
-    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, OdeSystem, SolverError,
+    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, QuadratureControl, SolverError,
     Stats, StepControl, Tolerances, driver,
 };
 use crate::rk45::{Rk45, Rk45Config};
@@ -227,6 +227,7 @@ impl BackendConfig {
                 fac_min: rodas.fac_min,
                 fac_max: rodas.fac_max,
                 predictive: rodas.predictive,
+                quadratures: QuadratureControl::Off,
             })),
             SolverKind::Rk45 => {
                 let config = Rk45Config {
@@ -237,6 +238,7 @@ impl BackendConfig {
                     fac_max: rk45.fac_max,
                     beta: rk45.beta,
                     stiffness_check_interval: rk45.stiffness_check_interval,
+                    quadratures: QuadratureControl::Off,
                 };
                 Ok(BackendConfig::Rk45(config))
             }
@@ -262,8 +264,22 @@ impl BackendConfig {
                 Error::Unsupported(
                 "solver 'cvode' is not in this build (built without the `sundials` feature); use --solver rk45"
                     .into(),
-            )}),
+            )
+            }),
         }
+    }
+
+    /// The same configuration with `control` as the error control of the system's
+    /// quadratures, on the backends that integrate them natively (RK45, Rodas). CVODE
+    /// integrates quadratures as states, under its error test, and ignores it.
+    pub fn with_quadratures(mut self, control: QuadratureControl) -> Self {
+        match &mut self {
+            BackendConfig::Rk45(c) => c.quadratures = control,
+            BackendConfig::Rodas(c) => c.quadratures = control,
+            #[cfg(feature = "sundials")]
+            BackendConfig::Cvode(_) => {}
+        }
+        self
     }
 
     /// Which backend.
@@ -290,9 +306,16 @@ pub struct Integration {
     pub error: Option<SolverError>,
 }
 
-/// Integrate `system` over its schedule from `y0` on the configured backend, with
-/// `observers` watching. A backend that cannot even start is an `Err`; a failure on the
-/// way comes back inside the [`Integration`], with the counters and the point reached.
+/// Integrate `system` over its schedule from `y0` (the states, then the quadratures) on the
+/// configured backend, with `observers` watching. A backend that cannot even start is an
+/// `Err`; a failure on the way comes back inside the [`Integration`], with the counters and
+/// the point reached.
+///
+/// RK45 and Rodas integrate the system's quadratures natively (their error control as the
+/// configuration says), on fixed-size storage where [`crate::storage::fixed_size_for`] has a
+/// size for the system, on the heap otherwise. CVODE has no native quadratures yet: it
+/// integrates them as states ([`Counted::with_quadratures_as_states`]), under its error
+/// test like the states.
 pub fn integrate<S: HybridSystem>(
     config: &BackendConfig,
     system: S,
@@ -300,57 +323,67 @@ pub fn integrate<S: HybridSystem>(
     options: &DriverOptions,
     observers: &mut [&mut dyn Observer<S>],
 ) -> std::result::Result<Integration, SolverError> {
-    let t0 = *system.schedule().first().ok_or_else(|| {
-        SolverError::invalid("schedule", "(empty)", "needs a start and an end")
-    })?;
-    // Neither backend has native quadratures yet: they integrate them as states.
-    // No backend has native quadratures yet: they integrate them as states.
-    let system = Counted::with_quadratures_as_states(system);
-    let n = system.dim();
-    if y0.len() != n {
+    let t0 = *system
+        .schedule()
+        .first()
+        .ok_or_else(|| SolverError::invalid("schedule", "(empty)", "needs a start and an end"))?;
+    let (n, nq) = (system.dim(), system.num_quadratures());
+    if y0.len() != n + nq {
         return Err(SolverError::invalid(
             "y0",
             format!("{} values", y0.len()),
-            format!("needs {n}"),
+            format!("needs {} (states, then quadratures)", n + nq),
         ));
     }
     match config {
-        BackendConfig::Rk45(c) => with_fixed_size!(n, y0, |y| Rk45::new_fixed(system, t0, y, c),
-            Rk45::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers))),
-        BackendConfig::Rodas(c) => with_fixed_size!(n, y0, |y| Rodas::new_fixed(system, t0, y, c),
-            Rodas::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers))),
+        BackendConfig::Rk45(c) => {
+            let system = Counted::new(system);
+            on_storage!(n, nq, Store => {
+                let integ = Rk45::<_, Store>::with_storage(system, t0, y0, c)?;
+                Ok(run_on(integ, options, observers))
+            })
+        }
+        BackendConfig::Rodas(c) => {
+            let system = Counted::new(system);
+            on_storage!(n, nq, Store => {
+                let integ = Rodas::<_, Store>::with_storage(system, t0, y0, c)?;
+                Ok(run_on(integ, options, observers))
+            })
+        }
         #[cfg(feature = "sundials")]
         BackendConfig::Cvode(c) => {
+            let system = Counted::with_quadratures_as_states(system);
             let integ = crate::cvode::Cvode::new(system, t0, y0, c)?;
             Ok(run_on(integ, options, observers))
         }
     }
 }
 
-/// Build a native integrator on fixed-size storage when the system is small (its arrays'
-/// length a constant the compiler unrolls for), on the heap otherwise, and run `$body` with
-/// it bound to `$integ`.
-macro_rules! with_fixed_size {
-    ($n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr) => {
-        with_fixed_size!(@sizes $n, $y0, |$y| $fixed, $heap, $integ => $body;
-            1 2 3 4 5 6 7 8 9 10 11 12)
+/// Run `$body` with `$store` the storage a native integrator of `$n` states and `$nq`
+/// quadratures uses: the fixed-size one [`crate::storage::fixed_size_for`] names (arrays
+/// whose lengths are constants the compiler unrolls for), else [`Heap`].
+macro_rules! on_storage {
+    ($n:expr, $nq:expr, $store:ident => $body:expr) => {
+        on_storage!(@sizes $n, $nq, $store => $body;
+            (1, 1) (2, 2) (3, 3) (4, 4) (5, 5) (6, 6) (7, 7) (8, 8) (9, 9) (10, 10) (11, 11)
+            (12, 12)
+            (1, 5) (1, 9) (1, 13) (2, 6) (2, 10) (2, 14) (3, 7) (3, 11) (3, 15) (4, 8) (4, 12)
+            (4, 16))
     };
-    (@sizes $n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr;
-        $($size:literal)*) => {
-        match $n {
-            $($size => {
-                let $y: &[f64; $size] = $y0.try_into().expect("length checked above");
-                let $integ = $fixed?;
+    (@sizes $n:expr, $nq:expr, $store:ident => $body:expr; $(($s:literal, $w:literal))*) => {
+        match crate::storage::fixed_size_for($n, $nq) {
+            $(Some(($s, $w)) => {
+                type $store = crate::storage::Fixed<$s, $w>;
                 $body
             })*
             _ => {
-                let $integ = $heap?;
+                type $store = crate::storage::Heap;
                 $body
             }
         }
     };
 }
-use with_fixed_size;
+use on_storage;
 
 fn run_on<I, S>(
     mut integ: I,

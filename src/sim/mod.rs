@@ -22,7 +22,7 @@ pub use observers::Peak;
 
 use crate::error::{Error, Result};
 use crate::model::{EvModel, N_STATES, Outputs};
-use crate::ode::{AbsTol, DriverOptions, Observer, Stats, Tolerances};
+use crate::ode::{AbsTol, DriverOptions, Observer, QuadratureControl, Stats, Tolerances};
 use crate::scenario::Scenario;
 use observers::{EventLog, Peaks, Trajectory};
 
@@ -132,7 +132,7 @@ impl SimOptions {
                 "must be finite and > 0",
             ));
         }
-        BackendConfig::new(
+        let config = BackendConfig::new(
             self.solver,
             self.tolerances(),
             self.step_limits,
@@ -142,7 +142,8 @@ impl SimOptions {
                 rodas: &self.rodas,
             },
             N_STATES,
-        )
+        )?;
+        Ok(config.with_quadratures(quadrature_control(self.atol.unwrap_or(self.rtol))))
     }
 
     fn driver_options(&self) -> DriverOptions {
@@ -152,6 +153,31 @@ impl SimOptions {
             max_restarts: self.max_restarts,
         }
     }
+}
+
+/// The error control of the EV model's quadratures, the one place it is chosen.
+///
+/// Distance, charge drawn and charge regenerated are results a user reads (the summary,
+/// the study's errors, issue 14's accuracy gap): they are in the error test, with the
+/// states' absolute tolerance `atol`, so a step that gets them wrong is rejected — in
+/// particular around the kinks of `max(±i, 0)` where the current changes sign. The four
+/// energies feed only the energy books: smooth functions of the states, integrated with
+/// the same stages at the method's order, they follow the states' accuracy without
+/// shrinking any step, so they stay out of the error test.
+pub fn quadrature_control(atol: f64) -> QuadratureControl {
+    use crate::model::{DISTANCE, DRAWN, E_BRAKE, REGENERATED};
+    let controlled = [DISTANCE, DRAWN, REGENERATED];
+    QuadratureControl::On(AbsTol::Vector(
+        (DISTANCE..=E_BRAKE)
+            .map(|i| {
+                if controlled.contains(&i) {
+                    atol
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .collect(),
+    ))
 }
 
 /// What a trajectory sample is.

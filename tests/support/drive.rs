@@ -1,5 +1,6 @@
 //! The EV drive's integration work on any backend, without outputs: evsim's own driver
-//! (`evsim::ode::driver::run`) over the model with its quadratures as states, and one
+//! (`evsim::ode::driver::run`) over the model — its quadratures native ([`setup_native`],
+//! as RK45 and Rodas take them) or as states ([`setup`], as CVODE takes them) — and one
 //! observer that counts the band events. Shared by tests and benches that construct a
 //! backend themselves (fixed-size or heap storage, a specific configuration).
 
@@ -17,18 +18,40 @@ pub struct Driven {
     pub events: usize,
 }
 
-/// The system a backend integrates (the model, quadratures as states), the drive's segments
-/// and the initial state.
-pub fn setup(
-    scenario: &Scenario,
-) -> (Counted<EvModel>, Vec<evsim::model::Segment>, [f64; N_STATES]) {
+fn model(scenario: &Scenario) -> EvModel {
     let profile = scenario.drive_profile().unwrap();
     let (_, t_end) = scenario.horizon().unwrap();
-    let model =
-        EvModel::with_horizon(scenario.params.clone(), scenario.variants, &profile, t_end).unwrap();
+    EvModel::with_horizon(scenario.params.clone(), scenario.variants, &profile, t_end).unwrap()
+}
+
+/// The system a backend without native quadratures integrates (the model, its quadratures
+/// as states: 9 states), the drive's segments and the initial state.
+pub fn setup(
+    scenario: &Scenario,
+) -> (
+    Counted<EvModel>,
+    Vec<evsim::model::Segment>,
+    [f64; N_STATES],
+) {
+    let model = model(scenario);
     let segments = model.segments().to_vec();
     let y0 = model.initial_state();
     (Counted::with_quadratures_as_states(model), segments, y0)
+}
+
+/// The system as a backend with native quadratures integrates it (2 states, 7
+/// quadratures), the drive's segments and the initial state (states, then quadratures).
+pub fn setup_native(
+    scenario: &Scenario,
+) -> (
+    Counted<EvModel>,
+    Vec<evsim::model::Segment>,
+    [f64; N_STATES],
+) {
+    let model = model(scenario);
+    let segments = model.segments().to_vec();
+    let y0 = model.initial_state();
+    (Counted::new(model), segments, y0)
 }
 
 #[derive(Default)]
@@ -48,7 +71,12 @@ pub fn drive<I: Integrator<Problem = Counted<EvModel>>>(
 ) -> Result<Driven, SolverError> {
     let mut stats = Stats::default();
     let mut count = EventCount::default();
-    driver::run(integ, &DriverOptions::default(), &mut [&mut count], &mut stats)?;
+    driver::run(
+        integ,
+        &DriverOptions::default(),
+        &mut [&mut count],
+        &mut stats,
+    )?;
     let mut y = [0.0; N_STATES];
     y.copy_from_slice(integ.y());
     Ok(Driven {
