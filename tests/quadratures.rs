@@ -280,12 +280,12 @@ fn bits(v: &[f64]) -> Vec<u64> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
-/// With every quadrature under error control, native quadratures are the quadratures
-/// integrated as states, operation for operation: the EV drives give bit-identical results
-/// and the same counters on both methods (RK45's stiffness test, which looks at the states
-/// alone natively, aside). Heap and fixed-size storage agree bit for bit too.
+/// With every quadrature under error control, RK45's native quadratures are the
+/// quadratures integrated as states, operation for operation: the EV drives give
+/// bit-identical results and the same counters (its stiffness test, which looks at the
+/// states alone natively, aside). Heap and fixed-size storage agree bit for bit.
 #[test]
-fn native_quadratures_under_control_are_the_quadratures_as_states() {
+fn rk45_native_quadratures_under_control_are_the_quadratures_as_states() {
     for scenario in [Scenario::seed(), Scenario::full_stop()] {
         for rtol in [1e-6, 1e-8] {
             let (as_states, segments, y0) = support::drive::setup(&scenario);
@@ -293,47 +293,82 @@ fn native_quadratures_under_control_are_the_quadratures_as_states() {
             let t0 = segments[0].t0;
             let all = QuadratureControl::On(AbsTol::Scalar(rtol));
             let label = format!("{} rtol {rtol:e}", scenario.name);
-            {
-                let cfg = rk45(rtol, QuadratureControl::Off, StepControl::default());
-                let mut a = Rk45::new_fixed(as_states.clone(), t0, &y0, &cfg).unwrap();
-                let cfg = rk45(rtol, all.clone(), StepControl::default());
-                let mut b =
-                    Rk45::<_, Fixed<2, 10>>::with_storage(native.clone(), t0, &y0, &cfg).unwrap();
-                let mut c = Rk45::new(native.clone(), t0, &y0, &cfg).unwrap();
-                let (a, b, c) = (
-                    support::drive::drive(&mut a, &segments).unwrap(),
-                    support::drive::drive(&mut b, &segments).unwrap(),
-                    support::drive::drive(&mut c, &segments).unwrap(),
-                );
-                assert_eq!(bits(&a.y), bits(&b.y), "rk45 {label}");
-                assert_eq!(bits(&b.y), bits(&c.y), "rk45 heap {label}");
-                let strip = |s: &evsim::ode::Stats| evsim::ode::Stats {
-                    stiffness_detected_at: Vec::new(),
-                    ..s.clone()
-                };
-                assert_eq!(strip(&a.stats), strip(&b.stats), "rk45 {label}");
-                assert_eq!(b.stats, c.stats, "rk45 heap {label}");
-                assert_eq!(a.events, b.events);
-            }
-            {
-                let cfg = rodas(rtol, QuadratureControl::Off, StepControl::default());
-                let mut a = Rodas::new_fixed(as_states.clone(), t0, &y0, &cfg).unwrap();
-                let cfg = rodas(rtol, all.clone(), StepControl::default());
-                let mut b =
-                    Rodas::<_, Fixed<2, 10>>::with_storage(native.clone(), t0, &y0, &cfg).unwrap();
-                let mut c = Rodas::new(native, t0, &y0, &cfg).unwrap();
-                let (a, b, c) = (
-                    support::drive::drive(&mut a, &segments).unwrap(),
-                    support::drive::drive(&mut b, &segments).unwrap(),
-                    support::drive::drive(&mut c, &segments).unwrap(),
-                );
-                assert_eq!(bits(&a.y), bits(&b.y), "rodas {label}");
-                assert_eq!(bits(&b.y), bits(&c.y), "rodas heap {label}");
-                assert_eq!(a.stats, b.stats, "rodas {label}");
-                assert_eq!(b.stats, c.stats, "rodas heap {label}");
-                assert_eq!(a.events, b.events);
-            }
+            let cfg = rk45(rtol, QuadratureControl::Off, StepControl::default());
+            let mut a = Rk45::new_fixed(as_states, t0, &y0, &cfg).unwrap();
+            let cfg = rk45(rtol, all, StepControl::default());
+            let mut b =
+                Rk45::<_, Fixed<2, 10>>::with_storage(native.clone(), t0, &y0, &cfg).unwrap();
+            let mut c = Rk45::new(native, t0, &y0, &cfg).unwrap();
+            let (a, b, c) = (
+                support::drive::drive(&mut a, &segments).unwrap(),
+                support::drive::drive(&mut b, &segments).unwrap(),
+                support::drive::drive(&mut c, &segments).unwrap(),
+            );
+            assert_eq!(bits(&a.y), bits(&b.y), "{label}");
+            assert_eq!(bits(&b.y), bits(&c.y), "heap, {label}");
+            let strip = |s: &evsim::ode::Stats| evsim::ode::Stats {
+                stiffness_detected_at: Vec::new(),
+                ..s.clone()
+            };
+            assert_eq!(strip(&a.stats), strip(&b.stats), "{label}");
+            assert_eq!(b.stats, c.stats, "heap, {label}");
+            assert_eq!(a.events, b.events);
         }
+    }
+}
+
+/// Rodas sums the quadratures' stage equations once per step, through their weights (Γᵀ
+/// times the increments', tableau.rs), instead of stage by stage as the quadratures
+/// integrated as states are: the same numbers but for rounding. Checked on the EV drives
+/// with fixed steps (a tolerance no step fails, so that a rounding-level difference cannot
+/// flip an acceptance): every state and book agrees to 1e-12 relative after ~6000 steps,
+/// with the same events; heap and fixed-size storage agree bit for bit.
+#[test]
+fn rodas_native_quadratures_are_the_quadratures_as_states_to_rounding() {
+    let step = StepControl {
+        initial_step: Some(1e-2),
+        max_step: Some(1e-2),
+        ..StepControl::default()
+    };
+    for scenario in [Scenario::seed(), Scenario::full_stop()] {
+        let (as_states, segments, y0) = support::drive::setup(&scenario);
+        let (native, _, _) = support::drive::setup_native(&scenario);
+        let t0 = segments[0].t0;
+        let all = QuadratureControl::On(AbsTol::Scalar(1e6));
+        let cfg = rodas(0.5, QuadratureControl::Off, step.clone());
+        let cfg = RodasConfig {
+            tolerances: Tolerances::new(0.5, 1e6),
+            ..cfg
+        };
+        let mut a = Rodas::new_fixed(as_states, t0, &y0, &cfg).unwrap();
+        let cfg = RodasConfig {
+            quadratures: all,
+            ..cfg
+        };
+        let mut b = Rodas::<_, Fixed<2, 10>>::with_storage(native.clone(), t0, &y0, &cfg).unwrap();
+        let mut c = Rodas::new(native, t0, &y0, &cfg).unwrap();
+        let (a, b, c) = (
+            support::drive::drive(&mut a, &segments).unwrap(),
+            support::drive::drive(&mut b, &segments).unwrap(),
+            support::drive::drive(&mut c, &segments).unwrap(),
+        );
+        assert!(a.stats.steps > 6000, "{}", a.stats.steps);
+        assert_eq!(a.stats.error_test_failures, 0);
+        for k in 0..N_STATES {
+            let rel = (a.y[k] - b.y[k]).abs() / a.y[k].abs().max(1.0);
+            assert!(
+                rel < 1e-12,
+                "{}: y[{k}] {} vs {} ({rel:e})",
+                scenario.name,
+                a.y[k],
+                b.y[k]
+            );
+        }
+        assert_eq!(bits(&b.y), bits(&c.y), "heap, {}", scenario.name);
+        let counts = |s: &evsim::ode::Stats| (s.steps, s.rhs_evals, s.jac_evals, s.root_evals);
+        assert_eq!(counts(&a.stats), counts(&b.stats), "{}", scenario.name);
+        assert_eq!(b.stats, c.stats, "heap, {}", scenario.name);
+        assert_eq!(a.events, b.events);
     }
 }
 
@@ -467,4 +502,155 @@ fn bad_quadrature_options_are_errors() {
         "the quadratures are part of y"
     );
     assert_eq!(p.total_dim(), 4);
+}
+
+/// The EV model's fused evaluation (what Rodas calls at each step's start) gives exactly
+/// what the separate calls give, in every mode: on a ramp up and down, at a constant stick,
+/// coasting and braking, inside and outside the brake's band.
+#[test]
+fn ev_fused_evaluation_is_the_separate_calls() {
+    use evsim::model::{EvModel, Params, StickProfile};
+    use nalgebra::DMatrix;
+    for cutoff in [Cutoff::Zero, Cutoff::NonPositive] {
+        for battery_voltage in [BatteryVoltage::Seed, BatteryVoltage::Consistent] {
+            let variants = Variants {
+                battery_voltage,
+                cutoff,
+            };
+            for angles in [
+                (10.0, 40.0),
+                (45.0, 0.0),
+                (30.0, 30.0),
+                (0.0, 0.0),
+                (-5.0, -45.0),
+            ] {
+                let profile = StickProfile::new(&[(0.0, angles.0), (1.0, angles.1)]).unwrap();
+                let mut m = EvModel::new(Params::default(), variants, &profile).unwrap();
+                m.set_segment(&profile.segments(1.0)[0]);
+                for p11 in [350.0, -80.0, 0.01, -0.005] {
+                    let (t, y) = (0.4, [37.0, p11]);
+                    let (mut f, mut g) = ([0.0; 2], [0.0; 7]);
+                    let mut jac = DMatrix::<f64>::zeros(9, 2);
+                    let mut dfdt = [0.0; 9];
+                    m.rhs_and_jacobian(t, &y, &mut f, &mut g, jac.as_view_mut(), &mut dfdt)
+                        .unwrap();
+                    let (mut f1, mut g1) = ([0.0; 2], [0.0; 7]);
+                    m.rhs_with_quadratures(t, &y, &mut f1, &mut g1).unwrap();
+                    let mut j1 = DMatrix::<f64>::zeros(9, 2);
+                    m.jacobian(t, &y, &f1, j1.view_mut((0, 0), (2, 2))).unwrap();
+                    m.quadrature_jacobian(t, &y, j1.view_mut((2, 0), (7, 2)))
+                        .unwrap();
+                    let mut d1 = [0.0; 9];
+                    let (df, dg) = d1.split_at_mut(2);
+                    m.time_derivative(t, &y, &f1, df).unwrap();
+                    m.quadrature_time_derivative(t, &y, dg).unwrap();
+                    let label = format!("{variants:?} θ {angles:?} p {p11}");
+                    assert_eq!(bits(&f), bits(&f1), "{label}");
+                    assert_eq!(bits(&g), bits(&g1), "{label}");
+                    assert_eq!(bits(jac.as_slice()), bits(j1.as_slice()), "{label}");
+                    assert_eq!(bits(&dfdt), bits(&d1), "{label}");
+                }
+            }
+        }
+    }
+}
+
+/// A problem that offers the fused evaluation through the trait's default (the separate
+/// calls in one): Rodas takes the fused path and gives bit for bit what it gives without.
+#[test]
+fn rodas_fused_path_is_the_separate_path() {
+    #[derive(Clone, Copy)]
+    struct Fused(DecayBooks);
+    impl OdeSystem for Fused {
+        fn dim(&self) -> usize {
+            self.0.dim()
+        }
+        fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> evsim::ode::CallbackResult {
+            self.0.rhs(t, y, dy)
+        }
+        fn has_jacobian(&self) -> bool {
+            true
+        }
+        fn jacobian(
+            &mut self,
+            t: f64,
+            y: &[f64],
+            fy: &[f64],
+            j: nalgebra::DMatrixViewMut<'_, f64>,
+        ) -> evsim::ode::CallbackResult {
+            self.0.jacobian(t, y, fy, j)
+        }
+        fn has_time_derivative(&self) -> bool {
+            true
+        }
+        fn time_derivative(
+            &mut self,
+            t: f64,
+            y: &[f64],
+            fy: &[f64],
+            d: &mut [f64],
+        ) -> evsim::ode::CallbackResult {
+            self.0.time_derivative(t, y, fy, d)
+        }
+        fn num_quadratures(&self) -> usize {
+            3
+        }
+        fn quadrature_rhs(
+            &mut self,
+            t: f64,
+            y: &[f64],
+            dq: &mut [f64],
+        ) -> evsim::ode::CallbackResult {
+            self.0.quadrature_rhs(t, y, dq)
+        }
+        fn has_quadrature_jacobian(&self) -> bool {
+            true
+        }
+        fn quadrature_jacobian(
+            &mut self,
+            t: f64,
+            y: &[f64],
+            j: nalgebra::DMatrixViewMut<'_, f64>,
+        ) -> evsim::ode::CallbackResult {
+            self.0.quadrature_jacobian(t, y, j)
+        }
+        fn has_quadrature_time_derivative(&self) -> bool {
+            true
+        }
+        fn quadrature_time_derivative(
+            &mut self,
+            t: f64,
+            y: &[f64],
+            d: &mut [f64],
+        ) -> evsim::ode::CallbackResult {
+            self.0.quadrature_time_derivative(t, y, d)
+        }
+        fn has_rhs_and_jacobian(&self) -> bool {
+            true
+        }
+    }
+    let p = DecayBooks {
+        lambda: 2.0,
+        omega: 3.0,
+        derivatives: true,
+    };
+    let cfg = rodas(
+        1e-8,
+        QuadratureControl::On(AbsTol::Scalar(1e-8)),
+        StepControl::default(),
+    );
+    let mut a = Rodas::new(p, 0.0, &Y0, &cfg).unwrap();
+    let mut b = Rodas::new(Fused(p), 0.0, &Y0, &cfg).unwrap();
+    run_to(&mut a, 3.0);
+    b.set_stop_time(3.0).unwrap();
+    loop {
+        // The driver's pattern: f at each step end, then the next step.
+        b.derivative().unwrap();
+        if b.step().unwrap() == StepOutcome::StopTime {
+            break;
+        }
+    }
+    assert_eq!(bits(a.y()), bits(b.y()));
+    assert_eq!(a.stats().steps, b.stats().steps);
+    assert_eq!(a.stats().jac_evals, b.stats().jac_evals);
 }

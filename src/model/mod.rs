@@ -249,6 +249,7 @@ impl EvModel {
 
     /// θ(t) on the current segment, clamped to the segment's angles (a solver may evaluate
     /// a hair outside it).
+    #[inline]
     pub fn stick_angle(&self, t: f64) -> f64 {
         (self.segment.theta0 + (t - self.segment.t0) * self.theta_rate)
             .clamp(self.theta_range.0, self.theta_range.1)
@@ -285,6 +286,7 @@ impl EvModel {
     }
 
     /// CVT ratio m(θ): m_min for θ ≤ 0, rising linearly to m_max at 45°.
+    #[inline]
     pub fn gear_ratio(&self, theta: f64) -> f64 {
         let p = &self.params;
         if theta <= 0.0 {
@@ -295,10 +297,12 @@ impl EvModel {
     }
 
     /// sat(x/δ) ∈ [−1, 1].
+    #[inline]
     fn saturation(&self, omega_w: f64) -> f64 {
         (omega_w * self.inv.delta).clamp(-1.0, 1.0)
     }
 
+    #[inline]
     fn point(&self, t: f64, y: &[f64]) -> Point {
         let p = &self.params;
         let ratio = self.gear_ratio(self.stick_angle(t));
@@ -402,9 +406,14 @@ struct Slopes {
 }
 
 impl EvModel {
+    #[inline]
     fn slopes(&self, t: f64, y: &[f64]) -> Slopes {
+        self.slopes_at(self.point(t, y))
+    }
+
+    #[inline]
+    fn slopes_at(&self, pt: Point) -> Slopes {
         let p = &self.params;
-        let pt = self.point(t, y);
         // The same reciprocals and band test as the right-hand side, so the Jacobian switches
         // exactly where sat() does.
         let dww = self.inv.mass_tire_radius;
@@ -445,6 +454,7 @@ impl OdeSystem for EvModel {
 
     /// Eqs. (13)–(14) in the form `q̇1 = i`, `ṗ11 = (α i − b ω_m)/(m r_t) − (b ω_w + φ)/r_t`,
     /// which expands to the printed equations.
+    #[inline]
     fn rhs(&mut self, t: f64, y: &[f64], dy: &mut [f64]) -> CallbackResult {
         let pt = self.point(t, y);
         self.fill_states(&pt, dy);
@@ -462,15 +472,7 @@ impl OdeSystem for EvModel {
         _fy: &[f64],
         mut j: DMatrixViewMut<'_, f64>,
     ) -> CallbackResult {
-        let p = &self.params;
-        let (alpha, b, rt) = (p.torque_constant, p.viscous_friction, p.tire_radius);
-        let d = self.slopes(t, y);
-        let m = d.pt.ratio;
-        j[(NET_CHARGE, NET_CHARGE)] = d.di_dq;
-        j[(NET_CHARGE, MOMENTUM)] = d.di_dp;
-        j[(MOMENTUM, NET_CHARGE)] = alpha * d.di_dq / (m * rt);
-        j[(MOMENTUM, MOMENTUM)] =
-            (alpha * d.di_dp - b * d.dwm) / (m * rt) - (b * d.dww + d.dphi_dp) / rt;
+        self.fill_jacobian(&self.slopes(t, y), &mut j);
         Ok(())
     }
 
@@ -497,6 +499,7 @@ impl OdeSystem for EvModel {
         Ok(())
     }
 
+    #[inline]
     fn rhs_with_quadratures(
         &mut self,
         t: f64,
@@ -524,8 +527,7 @@ impl OdeSystem for EvModel {
         dfdt: &mut [f64],
     ) -> CallbackResult {
         if let Some(r) = self.ratio_rate(t, y) {
-            dfdt[NET_CHARGE] = r.di;
-            dfdt[MOMENTUM] = r.dp;
+            Self::fill_time_derivative(&r, dfdt);
         }
         Ok(())
     }
@@ -536,15 +538,7 @@ impl OdeSystem for EvModel {
 
     fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
         if let Some(r) = self.ratio_rate(t, y) {
-            let (i, b) = (r.i, self.params.viscous_friction);
-            let (pos, neg) = (
-                if i > 0.0 { 1.0 } else { 0.0 },
-                if i < 0.0 { 1.0 } else { 0.0 },
-            );
-            dgdt[DRAWN - Q0] = pos * r.di;
-            dgdt[REGENERATED - Q0] = -neg * r.di;
-            dgdt[E_RESISTANCE - Q0] = 2.0 * i * self.r * r.di;
-            dgdt[E_MOTOR_FRICTION - Q0] = 2.0 * b * r.omega_m * r.dwm;
+            self.fill_quadrature_time_derivative(&r, dgdt);
         }
         Ok(())
     }
@@ -559,24 +553,36 @@ impl OdeSystem for EvModel {
         y: &[f64],
         mut j: DMatrixViewMut<'_, f64>,
     ) -> CallbackResult {
-        let p = &self.params;
-        let b = p.viscous_friction;
+        self.fill_quadrature_jacobian(&self.slopes(t, y), &mut j);
+        Ok(())
+    }
+
+    fn has_rhs_and_jacobian(&self) -> bool {
+        true
+    }
+
+    /// The right-hand side, the quadratures and every derivative from one evaluation of the
+    /// point: the same expressions as the separate calls, so the same values.
+    fn rhs_and_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dy: &mut [f64],
+        dq: &mut [f64],
+        mut jac: DMatrixViewMut<'_, f64>,
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
         let d = self.slopes(t, y);
-        let (pt, i) = (&d.pt, d.pt.current);
-        let (pos, neg) = (
-            if i > 0.0 { 1.0 } else { 0.0 },
-            if i < 0.0 { 1.0 } else { 0.0 },
-        );
-        j[(DISTANCE - Q0, MOMENTUM)] = 1.0 / p.mass;
-        j[(DRAWN - Q0, NET_CHARGE)] = pos * d.di_dq;
-        j[(DRAWN - Q0, MOMENTUM)] = pos * d.di_dp;
-        j[(REGENERATED - Q0, NET_CHARGE)] = -neg * d.di_dq;
-        j[(REGENERATED - Q0, MOMENTUM)] = -neg * d.di_dp;
-        j[(E_RESISTANCE - Q0, NET_CHARGE)] = 2.0 * i * self.r * d.di_dq;
-        j[(E_RESISTANCE - Q0, MOMENTUM)] = 2.0 * i * self.r * d.di_dp;
-        j[(E_MOTOR_FRICTION - Q0, MOMENTUM)] = 2.0 * b * pt.omega_m * d.dwm;
-        j[(E_WHEEL_FRICTION - Q0, MOMENTUM)] = 2.0 * b * pt.omega_w * d.dww;
-        j[(E_BRAKE - Q0, MOMENTUM)] = d.dphi_dp * pt.omega_w + pt.brake * d.dww;
+        self.fill_states(&d.pt, dy);
+        self.fill_quadratures(&d.pt, y, dq);
+        self.fill_jacobian(&d, &mut jac.rows_mut(0, Q0));
+        self.fill_quadrature_jacobian(&d, &mut jac.rows_mut(Q0, N_STATES - Q0));
+        if self.ratio_ramps(t) {
+            let r = self.ratio_rate_at(&d.pt);
+            let (df, dg) = dfdt.split_at_mut(Q0);
+            Self::fill_time_derivative(&r, df);
+            self.fill_quadrature_time_derivative(&r, dg);
+        }
         Ok(())
     }
 }
@@ -596,13 +602,22 @@ impl EvModel {
     /// ∂/∂t of the current, of ṗ11 and of ω_m through m(θ(t)); `None` where the ratio does not
     /// move (θ ≤ 0, a constant stick, or θ clamped at the segment's end).
     fn ratio_rate(&self, t: f64, y: &[f64]) -> Option<RatioRate> {
+        self.ratio_ramps(t)
+            .then(|| self.ratio_rate_at(&self.point(t, y)))
+    }
+
+    /// Whether the ratio moves with t at `t` (θ > 0 on a ramp, not clamped at its ends).
+    #[inline]
+    fn ratio_ramps(&self, t: f64) -> bool {
         let unclamped = self.segment.theta0 + (t - self.segment.t0) * self.theta_rate;
         let ramping = unclamped >= self.theta_range.0 && unclamped <= self.theta_range.1;
-        if self.mode.sign != StickSign::Positive || !ramping || self.theta_rate == 0.0 {
-            return None;
-        }
+        self.mode.sign == StickSign::Positive && ramping && self.theta_rate != 0.0
+    }
+
+    /// [`EvModel::ratio_rate`] at a point where the ratio ramps.
+    #[inline]
+    fn ratio_rate_at(&self, pt: &Point) -> RatioRate {
         let p = &self.params;
-        let pt = self.point(t, y);
         let (alpha, b, m) = (p.torque_constant, p.viscous_friction, pt.ratio);
         let dm_dt = self.inv.ratio_per_degree * self.theta_rate;
         // ∂/∂m of ω_m = ω_w/m and of i = (e1 − α ω_m)/R.
@@ -613,15 +628,68 @@ impl EvModel {
             0.0
         };
         let torque = alpha * pt.current - b * pt.omega_m;
-        Some(RatioRate {
+        RatioRate {
             i: pt.current,
             omega_m: pt.omega_m,
             di: di * dm_dt,
             dp: ((alpha * di - b * dwm) / m - torque / (m * m)) * self.inv.tire_radius * dm_dt,
             dwm: dwm * dm_dt,
-        })
+        }
     }
 
+    #[inline]
+    fn fill_jacobian(&self, d: &Slopes, j: &mut DMatrixViewMut<'_, f64>) {
+        let p = &self.params;
+        let (alpha, b, rt) = (p.torque_constant, p.viscous_friction, p.tire_radius);
+        let m = d.pt.ratio;
+        j[(NET_CHARGE, NET_CHARGE)] = d.di_dq;
+        j[(NET_CHARGE, MOMENTUM)] = d.di_dp;
+        j[(MOMENTUM, NET_CHARGE)] = alpha * d.di_dq / (m * rt);
+        j[(MOMENTUM, MOMENTUM)] =
+            (alpha * d.di_dp - b * d.dwm) / (m * rt) - (b * d.dww + d.dphi_dp) / rt;
+    }
+
+    #[inline]
+    fn fill_quadrature_jacobian(&self, d: &Slopes, j: &mut DMatrixViewMut<'_, f64>) {
+        let p = &self.params;
+        let b = p.viscous_friction;
+        let (pt, i) = (&d.pt, d.pt.current);
+        let (pos, neg) = (
+            if i > 0.0 { 1.0 } else { 0.0 },
+            if i < 0.0 { 1.0 } else { 0.0 },
+        );
+        j[(DISTANCE - Q0, MOMENTUM)] = 1.0 / p.mass;
+        j[(DRAWN - Q0, NET_CHARGE)] = pos * d.di_dq;
+        j[(DRAWN - Q0, MOMENTUM)] = pos * d.di_dp;
+        j[(REGENERATED - Q0, NET_CHARGE)] = -neg * d.di_dq;
+        j[(REGENERATED - Q0, MOMENTUM)] = -neg * d.di_dp;
+        j[(E_RESISTANCE - Q0, NET_CHARGE)] = 2.0 * i * self.r * d.di_dq;
+        j[(E_RESISTANCE - Q0, MOMENTUM)] = 2.0 * i * self.r * d.di_dp;
+        j[(E_MOTOR_FRICTION - Q0, MOMENTUM)] = 2.0 * b * pt.omega_m * d.dwm;
+        j[(E_WHEEL_FRICTION - Q0, MOMENTUM)] = 2.0 * b * pt.omega_w * d.dww;
+        j[(E_BRAKE - Q0, MOMENTUM)] = d.dphi_dp * pt.omega_w + pt.brake * d.dww;
+    }
+
+    #[inline]
+    fn fill_time_derivative(r: &RatioRate, dfdt: &mut [f64]) {
+        dfdt[NET_CHARGE] = r.di;
+        dfdt[MOMENTUM] = r.dp;
+    }
+
+    #[inline]
+    fn fill_quadrature_time_derivative(&self, r: &RatioRate, dgdt: &mut [f64]) {
+        let (i, b) = (r.i, self.params.viscous_friction);
+        let (pos, neg) = (
+            if i > 0.0 { 1.0 } else { 0.0 },
+            if i < 0.0 { 1.0 } else { 0.0 },
+        );
+        dgdt[DRAWN - Q0] = pos * r.di;
+        dgdt[REGENERATED - Q0] = -neg * r.di;
+        dgdt[E_RESISTANCE - Q0] = 2.0 * i * self.r * r.di;
+        dgdt[E_MOTOR_FRICTION - Q0] = 2.0 * b * r.omega_m * r.dwm;
+    }
+
+    #[inline]
     fn fill_states(&self, pt: &Point, dy: &mut [f64]) {
         let p = &self.params;
         let (alpha, b, inv_rt) = (p.torque_constant, p.viscous_friction, self.inv.tire_radius);
@@ -631,6 +699,7 @@ impl EvModel {
             ((alpha * i - b * pt.omega_m) * pt.inv_ratio - (b * pt.omega_w + pt.brake)) * inv_rt;
     }
 
+    #[inline]
     fn fill_quadratures(&self, pt: &Point, y: &[f64], dq: &mut [f64]) {
         let b = self.params.viscous_friction;
         let i = pt.current;

@@ -196,6 +196,30 @@ impl<S: OdeSystem> OdeSystem for Counted<S> {
         self.counts.quadrature_jacobian += 1;
         self.inner.quadrature_jacobian(t, y, jac)
     }
+    /// Presenting quadratures as states is not a fused evaluation's layout: there the
+    /// separate calls serve.
+    fn has_rhs_and_jacobian(&self) -> bool {
+        self.split().is_none() && self.inner.has_rhs_and_jacobian()
+    }
+    /// Counted as the separate evaluations it stands for.
+    fn rhs_and_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dydt: &mut [f64],
+        dq: &mut [f64],
+        jac: DMatrixViewMut<'_, f64>,
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
+        self.counts.rhs += 1;
+        self.counts.jacobian += 1;
+        self.counts.time_derivative += 1;
+        if self.inner.num_quadratures() > 0 {
+            self.counts.quadrature_jacobian += 1;
+            self.counts.time_derivative += 1;
+        }
+        self.inner.rhs_and_jacobian(t, y, dydt, dq, jac, dfdt)
+    }
 }
 
 impl<S: HybridSystem> HybridSystem for Counted<S> {

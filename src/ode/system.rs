@@ -147,6 +147,38 @@ pub trait OdeSystem {
         ))
     }
 
+    /// Whether [`OdeSystem::rhs_and_jacobian`] is implemented. A problem that says so has
+    /// the Jacobian and the time derivative too, and with quadratures their counterparts.
+    fn has_rhs_and_jacobian(&self) -> bool {
+        false
+    }
+
+    /// At one point, what a linearly implicit method (Rosenbrock) needs at each step's
+    /// start, in one evaluation for models that share the work: f and g into `dydt` and
+    /// `dq`, ∂f/∂y above ∂g/∂y into `jac` ([`OdeSystem::total_dim`] × [`OdeSystem::dim`],
+    /// zeroed before the call), and ∂f/∂t then ∂g/∂t into `dfdt` (length `total_dim`,
+    /// zeroed). By default the separate calls.
+    fn rhs_and_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dydt: &mut [f64],
+        dq: &mut [f64],
+        mut jac: DMatrixViewMut<'_, f64>,
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
+        let (n, nq) = (self.dim(), self.num_quadratures());
+        self.rhs_with_quadratures(t, y, dydt, dq)?;
+        self.jacobian(t, y, dydt, jac.rows_mut(0, n))?;
+        let (df, dg) = dfdt.split_at_mut(n);
+        self.time_derivative(t, y, dydt, df)?;
+        if nq > 0 {
+            self.quadrature_jacobian(t, y, jac.rows_mut(n, nq))?;
+            self.quadrature_time_derivative(t, y, dg)?;
+        }
+        Ok(())
+    }
+
     /// States and quadratures: the length of [`super::Integrator::y`].
     fn total_dim(&self) -> usize {
         self.dim() + self.num_quadratures()
@@ -221,6 +253,20 @@ impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
         jac: DMatrixViewMut<'_, f64>,
     ) -> CallbackResult {
         (**self).quadrature_jacobian(t, y, jac)
+    }
+    fn has_rhs_and_jacobian(&self) -> bool {
+        (**self).has_rhs_and_jacobian()
+    }
+    fn rhs_and_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dydt: &mut [f64],
+        dq: &mut [f64],
+        jac: DMatrixViewMut<'_, f64>,
+        dfdt: &mut [f64],
+    ) -> CallbackResult {
+        (**self).rhs_and_jacobian(t, y, dydt, dq, jac, dfdt)
     }
 }
 

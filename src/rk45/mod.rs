@@ -104,6 +104,8 @@ pub struct Rk45<P: OdeSystem, S: Storage = Heap> {
     /// Step size to try next; 0 before the first step (then Hairer's heuristic picks it).
     h: f64,
     fac_old: f64,
+    /// `fac_old^β`, the Lund factor, computed once per accepted step (not per attempt).
+    fac_old_pow: f64,
     reject: bool,
     tstop: Option<f64>,
     k1_fresh: bool,
@@ -222,6 +224,7 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
             h_old: 0.0,
             h: 0.0,
             fac_old: 1e-4,
+            fac_old_pow: 1.0,
             reject: false,
             tstop: None,
             k1_fresh: false,
@@ -407,42 +410,15 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
     /// One attempt of size `h` from `(t, y)`: fills `y_new`, `k[1..7]` and returns the error
     /// norm (`None` when a stage evaluation failed recoverably).
     fn attempt(&mut self, h: f64) -> Result<Option<f64>, SolverError> {
-        let t = self.t;
-        let (n, w) = (self.dim(), self.width());
-        for s in 1..7 {
-            // y_s = y + h Σ_j a_sj k_j, as axpys over whole slices (no per-element indexing):
-            // the states of the stage points, every lane of the new solution.
-            let target_is_stage = s < 6;
-            let (dst, lanes) = if target_is_stage {
-                (self.y_stage.as_mut_slice(), n)
-            } else {
-                (self.y_new.as_mut_slice(), w)
-            };
-            let dst = &mut dst[..lanes];
-            dst.copy_from_slice(&self.y.as_slice()[..lanes]);
-            for (j, a) in A[s].iter().enumerate().take(s) {
-                if *a != 0.0 {
-                    let c = h * a;
-                    for (d, kj) in dst.iter_mut().zip(self.k[j].as_slice()) {
-                        *d += c * kj;
-                    }
-                }
-            }
-            let ts = if s < 5 { t + C[s] * h } else { t + h };
-            match self.eval(s, ts, target_is_stage) {
-                Ok(()) => {}
-                Err(e @ CallbackError::Recoverable(_)) => {
-                    self.last_stage_failure = Some((ts, e));
-                    return Ok(None);
-                }
-                Err(source) => {
-                    return Err(SolverError::Callback {
-                        what: "right-hand side",
-                        t: ts,
-                        source,
-                    });
-                }
-            }
+        // Unrolled stage by stage: every coefficient a constant, the zero ones gone.
+        if !(self.stage::<1>(h)?
+            && self.stage::<2>(h)?
+            && self.stage::<3>(h)?
+            && self.stage::<4>(h)?
+            && self.stage::<5>(h)?
+            && self.stage::<6>(h)?)
+        {
+            return Ok(None);
         }
         // Error estimate h Σ e_s k_s, weighted by atol + rtol max(|y|, |y_new|), into its own
         // buffer: the stiffness test still needs the stage-6 vector.
@@ -469,6 +445,44 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
             err += r * r;
         }
         Ok(Some((err / self.n_controlled as f64).sqrt()))
+    }
+
+    /// Stage `K` into `k[K]`: `y_K = y + h Σ_j a_Kj k_j`, as axpys over whole slices (the
+    /// states of the stage points, every lane of the new solution), then f and g there.
+    /// `false` when the evaluation failed recoverably (the failure is kept).
+    #[inline(always)]
+    fn stage<const K: usize>(&mut self, h: f64) -> Result<bool, SolverError> {
+        let (n, w) = (self.dim(), self.width());
+        let target_is_stage = K < 6;
+        let (dst, lanes) = if target_is_stage {
+            (self.y_stage.as_mut_slice(), n)
+        } else {
+            (self.y_new.as_mut_slice(), w)
+        };
+        let dst = &mut dst[..lanes];
+        dst.copy_from_slice(&self.y.as_slice()[..lanes]);
+        for (a, kj) in A[K].iter().zip(&self.k).take(K) {
+            let a = *a;
+            if a != 0.0 {
+                let c = h * a;
+                for (d, kj) in dst.iter_mut().zip(kj.as_slice()) {
+                    *d += c * kj;
+                }
+            }
+        }
+        let ts = if K < 5 { self.t + C[K] * h } else { self.t + h };
+        match self.eval(K, ts, target_is_stage) {
+            Ok(()) => Ok(true),
+            Err(e @ CallbackError::Recoverable(_)) => {
+                self.last_stage_failure = Some((ts, e));
+                Ok(false)
+            }
+            Err(source) => Err(SolverError::Callback {
+                what: "right-hand side",
+                t: ts,
+                source,
+            }),
+        }
     }
 
     /// DOPRI5's stiffness test on the states (quadratures have no dynamics of their own).
@@ -596,6 +610,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
         self.y.as_mut_slice()[..y0.len()].copy_from_slice(y0);
         self.h = 0.0;
         self.fac_old = 1e-4;
+        self.fac_old_pow = self.fac_old.powf(self.config.beta);
         self.reject = false;
         self.tstop = None;
         self.k1_fresh = false;
@@ -671,10 +686,11 @@ impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
             };
             let fac11 = err.powf(expo1);
             // Lund stabilisation, then 1/fac_max <= h/h_new <= 1/fac_min.
-            let fac = (fac11 / self.fac_old.powf(self.config.beta) / safe).clamp(facc2, facc1);
+            let fac = (fac11 / self.fac_old_pow / safe).clamp(facc2, facc1);
             let mut h_new = h / fac;
             if err <= 1.0 {
                 self.fac_old = err.max(1e-4);
+                self.fac_old_pow = self.fac_old.powf(self.config.beta);
                 self.stats.steps += 1;
                 self.stiffness_test(h);
                 self.invalidate_dense_output();

@@ -7,14 +7,20 @@
 //! restart therefore costs nothing beyond a first step size: no history to rebuild, no order
 //! to climb back up. Stiff and non-stiff parts are treated alike.
 //!
-//! Quadratures ([`OdeSystem::num_quadratures`]) are integrated natively: the stage equations
-//! are those of the whole system `(y, Q)' = (f, g)`, whose Jacobian has zero columns for the
-//! quadratures, so the LU is only n × n and each quadrature's increment follows from the
-//! states' by one multiply-add per state (∂g/∂y and ∂g/∂t from the problem where it has
-//! them, forward differences otherwise). The quadratures enter the error test (and the
-//! initial-step heuristic) only as [`RodasConfig::quadratures`] says. With every quadrature
-//! under control the arithmetic is that of the quadratures integrated as states, operation
-//! for operation.
+//! Quadratures ([`OdeSystem::num_quadratures`]) are integrated natively, by the method
+//! applied to the whole system `(y, Q)' = (f, g)`. Nothing depends on a quadrature, so the
+//! LU is only n × n and the quadratures' rows of the stage equations are explicit: the
+//! stages keep each `g_i`, and the new quadratures, their error estimate and their dense
+//! output are one weighted sum per step (`tableau::QUADRATURE`, Γᵀ times the increments'
+//! weights), with ∂g/∂y and ∂g/∂t from the problem where it has them, forward differences
+//! otherwise. They enter the error test (and the initial-step heuristic) only as
+//! [`RodasConfig::quadratures`] says. The arithmetic equals the quadratures' integrated as
+//! states but for rounding.
+//!
+//! Per step: f, g and every derivative in one call where the problem fuses them
+//! ([`OdeSystem::rhs_and_jacobian`]; evaluated already when the driver asks for f at the
+//! step's end), the eight stages unrolled (constant coefficients, loops of known length),
+//! and one power for the step-size controller.
 //!
 //! Storage is generic ([`crate::storage`]): [`Rodas::new_fixed`] and [`Rodas::with_storage`]
 //! keep every vector and matrix in arrays of const-generic sizes (no heap allocation in a
@@ -48,9 +54,13 @@ use crate::ode::{
     StepControl, StepOutcome, Tolerances,
 };
 use crate::storage::{Buffer, Fixed, Heap, IndexBuffer, Storage, error_weights, eval_rhs};
-use tableau::{A, C, D, GAMMA, H, NODES, STAGES};
+use tableau::{A, C, D, GAMMA, H, NODES, QUADRATURE, STAGES};
 
 const UROUND: f64 = f64::EPSILON;
+
+/// `0.01^(1/5)`: the floor of the error Gustafsson's controller remembers (`rodas.f` floors
+/// it at 1e-2), to the power the controller takes.
+const ERR_FLOOR_POW: f64 = 0.398_107_170_553_497_26;
 
 /// Options for [`Rodas::new`]; `Default` is `rodas.f`'s.
 #[derive(Debug, Clone, PartialEq)]
@@ -122,6 +132,8 @@ pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
     /// f(t, y) and g(t, y) at the current point, valid while `f_fresh`.
     f: S::Vector,
     f_fresh: bool,
+    /// `jac`, `dfdt` and the active columns are those of the current point.
+    jac_fresh: bool,
     /// ∂f/∂t and ∂g/∂t, and the state columns of ∂(f, g)/∂y (leading dimension the vector
     /// width), at the start of the step being attempted.
     dfdt: S::Vector,
@@ -147,6 +159,12 @@ pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
     stage_y: S::Vector,
     stage_f: S::Vector,
     y_new: S::Vector,
+    /// The error estimate's quadrature lanes (the states' is `u_8`).
+    err: S::Vector,
+    /// `jac` and `dfdt` of the last accepted step's start, for its dense output's
+    /// quadrature lanes (the next point's derivatives replace them before it is read).
+    step_jac: S::Jacobian,
+    step_dfdt: S::Vector,
     /// y at the start of the last accepted step.
     y_old: S::Vector,
     /// Absolute tolerance per lane; infinite for a quadrature out of the error test.
@@ -162,9 +180,9 @@ pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
     h_old: f64,
     /// Step size to try next; 0 before the first step (then `HINIT` picks it).
     h: f64,
-    /// Gustafsson's memory: the last accepted step and its error.
+    /// Gustafsson's memory: the last accepted step and its error to the power 1/5.
     h_acc: f64,
-    err_acc: f64,
+    err_acc_pow: f64,
     reject: bool,
     tstop: Option<f64>,
     stats: Stats,
@@ -208,6 +226,21 @@ enum StageFailure {
 
 fn callback(what: &'static str, t: f64) -> impl FnOnce(CallbackError) -> SolverError {
     move |source| SolverError::Callback { what, t, source }
+}
+
+/// The first of the first `len` values of `v` that is not finite, with its index. The usual
+/// answer, none, takes one pass of multiplications by zero (NaN for an infinity or a NaN)
+/// over the whole slice, whose padding is zero.
+#[inline(always)]
+fn non_finite(v: &[f64], len: usize) -> Option<(usize, f64)> {
+    let probe = v.iter().fold(0.0, |acc, x| acc + x * 0.0);
+    if probe == 0.0 {
+        return None;
+    }
+    v[..len]
+        .iter()
+        .position(|x| !x.is_finite())
+        .map(|i| (i, v[i]))
 }
 
 impl<P: OdeSystem, S: Storage> Rodas<P, S> {
@@ -255,6 +288,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             y: v(),
             f: v(),
             f_fresh: false,
+            jac_fresh: false,
             dfdt: v(),
             jac: S::Jacobian::zeroed(width * n),
             lu: S::Matrix::zeroed(n * n),
@@ -268,6 +302,9 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             stage_y: v(),
             stage_f: v(),
             y_new: v(),
+            err: v(),
+            step_jac: S::Jacobian::zeroed(width * n),
+            step_dfdt: v(),
             y_old: v(),
             atol,
             n_controlled,
@@ -280,7 +317,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             h_old: 0.0,
             h: 0.0,
             h_acc: 0.0,
-            err_acc: 0.0,
+            err_acc_pow: 0.0,
             reject: false,
             tstop: None,
             stats: Stats::default(),
@@ -330,7 +367,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             nq,
         )
         .map_err(callback("right-hand side", t))?;
-        if self.f.as_slice()[..n + nq].iter().any(|v| !v.is_finite()) {
+        if non_finite(self.f.as_slice(), n + nq).is_some() {
             return Err(SolverError::NonFinite { t });
         }
         self.f_fresh = true;
@@ -520,9 +557,65 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
                 dfdt[i] = (fp[i] - f0[i]) / delta;
             }
         }
-        let bad = |v: &[f64]| v.iter().any(|x| !x.is_finite());
-        if bad(self.jac.as_slice()) || bad(self.dfdt.as_slice()) {
+        self.check_and_classify()
+    }
+
+    /// f, g and every derivative in the problem's one fused evaluation
+    /// ([`OdeSystem::rhs_and_jacobian`]), counted as an evaluation of each.
+    fn eval_f_and_differentiate(&mut self) -> Result<(), SolverError> {
+        let (t, n, nq, w) = (self.t, self.dim(), self.nq, self.width());
+        self.stats.rhs_evals += 1;
+        self.stats.jac_evals += 1;
+        let jac = self.jac.as_mut_slice();
+        jac.fill(0.0);
+        let dfdt = self.dfdt.as_mut_slice();
+        dfdt.fill(0.0);
+        let view = DMatrixViewMut::from_slice_with_strides_generic(
+            jac,
+            Dyn(n + nq),
+            Dyn(n),
+            Const::<1>,
+            Dyn(w),
+        );
+        let (f, g) = self.f.as_mut_slice().split_at_mut(n);
+        self.problem
+            .rhs_and_jacobian(
+                t,
+                &self.y.as_slice()[..n],
+                f,
+                &mut g[..nq],
+                view,
+                &mut dfdt[..n + nq],
+            )
+            .map_err(callback("right-hand side and Jacobian", t))?;
+        if non_finite(self.f.as_slice(), n + nq).is_some() {
             return Err(SolverError::NonFinite { t });
+        }
+        self.f_fresh = true;
+        self.check_and_classify()
+    }
+
+    /// f and the derivatives at the current point, as the step needs them: fused where the
+    /// problem offers it.
+    fn linearize(&mut self) -> Result<(), SolverError> {
+        if self.f_fresh && self.jac_fresh {
+            return Ok(());
+        }
+        if !self.f_fresh && self.problem.has_rhs_and_jacobian() {
+            return self.eval_f_and_differentiate();
+        }
+        if !self.f_fresh {
+            self.eval_f()?;
+        }
+        self.differentiate()
+    }
+
+    /// Reject non-finite derivatives, and sort the state columns into active and passive.
+    fn check_and_classify(&mut self) -> Result<(), SolverError> {
+        let (n, w) = (self.dim(), self.width());
+        let bad = |v: &[f64]| non_finite(v, v.len()).is_some();
+        if bad(self.jac.as_slice()) || bad(self.dfdt.as_slice()) {
+            return Err(SolverError::NonFinite { t: self.t });
         }
         let (jac, active, passive) = (
             self.jac.as_slice(),
@@ -540,6 +633,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             }
         }
         self.n_active = r;
+        self.jac_fresh = true;
         Ok(())
     }
 
@@ -555,9 +649,15 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             self.pivots.as_mut_slice(),
             self.active.as_slice(),
         );
-        // Every state active (the usual case): an n × n block of compile-time size.
+        // Every state active (the usual case): W itself, of compile-time size.
         if self.n_active == n {
-            Self::factor_block(jac, w, &active[..n], diag, lu_, pivots)
+            for col in 0..n {
+                for row in 0..n {
+                    lu_[col * n + row] = -jac[col * w + row];
+                }
+                lu_[col * n + col] += diag;
+            }
+            lu::factor(&mut lu_[..n * n], n, &mut pivots[..n])
         } else {
             Self::factor_block(jac, w, &active[..self.n_active], diag, lu_, pivots)
         }
@@ -582,8 +682,9 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         lu::factor(&mut lu_[..r * r], r, &mut pivots[..r])
     }
 
-    /// Solve W x = b in place: the active block through its LU factors, then each passive
-    /// state and each quadrature from `(1/(hγ)) x_q − Σ_active J_qj x_j = b_q`.
+    /// Solve W x = b in place on the states: the active block through its LU factors, then
+    /// each passive state from `(1/(hγ)) x_q − Σ_active J_qj x_j = b_q`. (The quadratures'
+    /// rows are explicit and summed once per step: [`Rodas::quadrature_formula`].)
     #[inline(always)]
     fn solve_w(&mut self, stage: usize) {
         let (n, w, r) = (self.dim(), self.width(), self.n_active);
@@ -597,22 +698,12 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             self.reduced.as_mut_slice(),
         );
         if r == n {
-            Self::solve_block(
-                jac,
-                w,
-                n,
-                (lu_, pivots),
-                &active[..n],
-                &[],
-                reduced,
-                self.h_gamma,
-                b,
-            );
+            // Every state active: the factors are the whole W's, in place.
+            lu::solve(&lu_[..n * n], n, &pivots[..n], &mut b[..n]);
         } else {
             Self::solve_block(
                 jac,
                 w,
-                n,
                 (lu_, pivots),
                 &active[..r],
                 &passive[..n - r],
@@ -628,7 +719,6 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
     fn solve_block(
         jac: &[f64],
         w: usize,
-        n: usize,
         (lu_, pivots): (&[f64], &[usize]),
         active: &[usize],
         passive: &[usize],
@@ -649,138 +739,217 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             }
             b[q] = h_gamma * acc;
         }
-        // The quadrature rows (and the zero padding), lane by lane in the same order.
-        if n < w {
-            let bq = &mut b[n..w];
-            for (xa, &col) in x.iter().zip(active) {
-                let jq = &jac[col * w + n..col * w + w];
-                for (bi, ji) in bq.iter_mut().zip(jq) {
-                    *bi += ji * xa;
-                }
-            }
-            for bi in bq.iter_mut() {
-                *bi *= h_gamma;
-            }
-        }
         for (xa, &col) in x.iter().zip(active) {
             b[col] = *xa;
         }
     }
 
     /// The eight stages of a step of size `h` into `u`, and the new solution into `y_new`.
+    /// Unrolled stage by stage, so every coefficient is a constant and every loop's length
+    /// is known.
     fn stages(&mut self, h: f64) -> Result<(), StageFailure> {
-        let (n, nq, w) = (self.dim(), self.nq, self.width());
-        let t = self.t;
         let inv_h = 1.0 / h;
-        for s in 0..STAGES {
-            // The right-hand side of stage s, built in `stage_f`.
-            if s > 0 {
-                // The stage point's states; every lane at the last stage, whose point plus
-                // u_8 is the new solution.
-                let lanes = if s == STAGES - 1 { w } else { n };
-                let ys = &mut self.stage_y.as_mut_slice()[..lanes];
-                ys.copy_from_slice(&self.y.as_slice()[..lanes]);
-                for (a, uj) in A[s].iter().zip(&self.u).take(s) {
-                    for (yi, ui) in ys.iter_mut().zip(uj.as_slice()) {
-                        *yi += a * ui;
-                    }
-                }
-                let ts = t + NODES[s] * h;
-                self.stats.rhs_evals += 1;
-                match eval_rhs(
-                    &mut self.problem,
-                    ts,
-                    self.stage_y.as_slice(),
-                    self.stage_f.as_mut_slice(),
-                    n,
-                    nq,
-                ) {
-                    Ok(()) => {}
-                    Err(e @ CallbackError::Recoverable(_)) => {
-                        return Err(StageFailure::Recoverable(ts, e));
-                    }
-                    Err(source) => {
-                        return Err(StageFailure::Fatal(SolverError::Callback {
-                            what: "right-hand side",
-                            t: ts,
-                            source,
-                        }));
-                    }
-                }
-                let fs = &self.stage_f.as_slice()[..n + nq];
-                if let Some(i) = fs.iter().position(|v| !v.is_finite()) {
-                    return Err(StageFailure::Recoverable(
-                        ts,
-                        CallbackError::Recoverable(format!(
-                            "non-finite derivative dy[{i}]/dt = {}",
-                            fs[i]
-                        )),
-                    ));
-                }
-            }
-            {
-                let (before, rest) = self.u.split_at_mut(s);
-                let us = &mut rest[0].as_mut_slice()[..w];
-                let fs = if s == 0 {
-                    self.f.as_slice()
-                } else {
-                    self.stage_f.as_slice()
-                };
-                let hd = h * D[s];
-                for ((ui, fi), di) in us.iter_mut().zip(fs).zip(self.dfdt.as_slice()) {
-                    *ui = fi + hd * di;
-                }
-                for (j, uj) in before.iter().enumerate() {
-                    let c = C[s][j] * inv_h;
-                    for (ui, uji) in us.iter_mut().zip(uj.as_slice()) {
-                        *ui += c * uji;
-                    }
-                }
-            }
-            self.solve_w(s);
-        }
+        self.stage::<0>(h, inv_h)?;
+        self.stage::<1>(h, inv_h)?;
+        self.stage::<2>(h, inv_h)?;
+        self.stage::<3>(h, inv_h)?;
+        self.stage::<4>(h, inv_h)?;
+        self.stage::<5>(h, inv_h)?;
+        self.stage::<6>(h, inv_h)?;
+        self.stage::<7>(h, inv_h)?;
         // Stiffly accurate: the last stage point plus the last increment.
+        let (n, w) = (self.dim(), self.width());
         let (ys, yn, last) = (
-            &self.stage_y.as_slice()[..w],
-            &mut self.y_new.as_mut_slice()[..w],
+            &self.stage_y.as_slice()[..n],
+            &mut self.y_new.as_mut_slice()[..n],
             self.u[STAGES - 1].as_slice(),
         );
         for ((yni, yi), li) in yn.iter_mut().zip(ys).zip(last) {
             *yni = yi + li;
         }
+        if n < w {
+            // Q_1 = Q_0 + h Σ b_i z_i, and the error estimate where it is tested.
+            let (u, jac, dfdt) = (&self.u, self.jac.as_slice(), self.dfdt.as_slice());
+            let q = &mut self.y_new.as_mut_slice()[n..w];
+            Self::quadrature_formula(u, jac, dfdt, n, w, &QUADRATURE.solution, h, q);
+            for (qi, yi) in q.iter_mut().zip(&self.y.as_slice()[n..w]) {
+                *qi += yi;
+            }
+            if self.quadratures_controlled {
+                let e = &mut self.err.as_mut_slice()[n..w];
+                Self::quadrature_formula(u, jac, dfdt, n, w, &QUADRATURE.error, h, e);
+            }
+        }
+        Ok(())
+    }
+
+    /// `h Σ_i w_i z_i` into `out` (the quadrature lanes), with
+    /// `z_i = g_i + h d_i ∂g/∂t + ∂g/∂y u_i^y`: `g_i` is kept in the quadrature lanes of
+    /// `u_i`, `∂g/∂y` in the Jacobian's rows below the states', `∂g/∂t` in `dfdt`'s.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn quadrature_formula(
+        u: &[S::Vector; STAGES],
+        jac: &[f64],
+        dfdt: &[f64],
+        n: usize,
+        w: usize,
+        weights: &[f64; STAGES],
+        h: f64,
+        out: &mut [f64],
+    ) {
+        let wd: f64 = weights.iter().zip(&D).map(|(wi, di)| wi * di).sum();
+        out.fill(0.0);
+        for (wi, ui) in weights.iter().zip(u) {
+            for (o, g) in out.iter_mut().zip(&ui.as_slice()[n..w]) {
+                *o += wi * g;
+            }
+        }
+        let hwd = h * wd;
+        for (o, gt) in out.iter_mut().zip(&dfdt[n..w]) {
+            *o += hwd * gt;
+        }
+        // ∂g/∂y Σ_i w_i u_i^y, column by column of ∂g/∂y.
+        for col in 0..n {
+            let sc: f64 = weights
+                .iter()
+                .zip(u)
+                .map(|(wi, ui)| wi * ui.as_slice()[col])
+                .sum();
+            for (o, j) in out.iter_mut().zip(&jac[col * w + n..col * w + w]) {
+                *o += j * sc;
+            }
+        }
+        for o in out.iter_mut() {
+            *o *= h;
+        }
+    }
+
+    /// Stage `K`: its right-hand side (f at the step's start for the first), then
+    /// `W u_K = f_K + h d_K ∂f/∂t + Σ_{j<K} (C_Kj / h) u_j`.
+    #[inline(always)]
+    fn stage<const K: usize>(&mut self, h: f64, inv_h: f64) -> Result<(), StageFailure> {
+        let (n, nq, w) = (self.dim(), self.nq, self.width());
+        if K > 0 {
+            // The stage point's states (the quadratures' take no part).
+            let ys = &mut self.stage_y.as_mut_slice()[..n];
+            ys.copy_from_slice(&self.y.as_slice()[..n]);
+            for (a, uj) in A[K].iter().zip(&self.u).take(K) {
+                for (yi, ui) in ys.iter_mut().zip(uj.as_slice()) {
+                    *yi += a * ui;
+                }
+            }
+            let ts = self.t + NODES[K] * h;
+            self.stats.rhs_evals += 1;
+            match eval_rhs(
+                &mut self.problem,
+                ts,
+                self.stage_y.as_slice(),
+                self.stage_f.as_mut_slice(),
+                n,
+                nq,
+            ) {
+                Ok(()) => {}
+                Err(e @ CallbackError::Recoverable(_)) => {
+                    return Err(StageFailure::Recoverable(ts, e));
+                }
+                Err(source) => {
+                    return Err(StageFailure::Fatal(SolverError::Callback {
+                        what: "right-hand side",
+                        t: ts,
+                        source,
+                    }));
+                }
+            }
+            if let Some((i, v)) = non_finite(&self.stage_f.as_slice()[..w], n + nq) {
+                return Err(StageFailure::Recoverable(
+                    ts,
+                    CallbackError::Recoverable(format!("non-finite derivative dy[{i}]/dt = {v}")),
+                ));
+            }
+        }
+        {
+            // Σ_j (C_Kj / h) u_j first, then f_K + h d_K ∂f/∂t: the earlier increments are
+            // known before the stage's right-hand side, so only the last addition waits
+            // for it.
+            let (before, rest) = self.u.split_at_mut(K);
+            let fs = if K == 0 {
+                self.f.as_slice()
+            } else {
+                self.stage_f.as_slice()
+            };
+            // The quadrature lanes of u_K keep g_K for the step's quadrature formulas.
+            let us = rest[0].as_mut_slice();
+            us[n..w].copy_from_slice(&fs[n..w]);
+            let us = &mut us[..n];
+            let hd = h * D[K];
+            if K == 0 {
+                for ((ui, fi), di) in us.iter_mut().zip(fs).zip(self.dfdt.as_slice()) {
+                    *ui = fi + hd * di;
+                }
+            } else {
+                let c0 = C[K][0] * inv_h;
+                for (ui, u0) in us.iter_mut().zip(before[0].as_slice()) {
+                    *ui = c0 * u0;
+                }
+                for (j, uj) in before.iter().enumerate().skip(1) {
+                    let c = C[K][j] * inv_h;
+                    for (ui, uji) in us.iter_mut().zip(uj.as_slice()) {
+                        *ui += c * uji;
+                    }
+                }
+                for ((ui, fi), di) in us.iter_mut().zip(fs).zip(self.dfdt.as_slice()) {
+                    *ui += fi + hd * di;
+                }
+            }
+        }
+        self.solve_w(K);
         Ok(())
     }
 
     /// Hairer's weighted RMS norm of the error estimate `u_8`, over the states and the
     /// controlled quadratures.
     fn error_norm(&self) -> f64 {
-        let ew = self.error_width();
+        let (n, w) = (self.dim(), self.width());
         let rtol = self.config.tolerances.rtol;
-        let (y0, y1, e, atol) = (
-            &self.y.as_slice()[..ew],
+        let (y0, y1, atol) = (
+            self.y.as_slice(),
             self.y_new.as_slice(),
-            self.u[STAGES - 1].as_slice(),
             self.atol.as_slice(),
         );
-        let mut sum = 0.0;
-        for (((y0, y1), e), a) in y0.iter().zip(y1).zip(e).zip(atol) {
-            let sk = a + rtol * y0.abs().max(y1.abs());
-            let r = e / sk;
-            sum += r * r;
+        let weigh = |lanes: std::ops::Range<usize>, e: &[f64]| {
+            let mut sum = 0.0;
+            for i in lanes {
+                let sk = atol[i] + rtol * y0[i].abs().max(y1[i].abs());
+                let r = e[i] / sk;
+                sum += r * r;
+            }
+            sum
+        };
+        let mut sum = weigh(0..n, self.u[STAGES - 1].as_slice());
+        if self.quadratures_controlled {
+            sum += weigh(n..w, self.err.as_slice());
         }
         (sum / self.n_controlled as f64).sqrt()
     }
 
-    /// The dense output's `k_r = Σ_s H_rs u_s`, lane by lane.
+    /// The dense output's `k_r = Σ_s H_rs u_s`: lane by lane on the states, through the
+    /// quadrature formulas on the quadratures.
     fn fill_dense_output(&self, cache: &mut DenseCache<S::Vector>) {
-        let w = self.width();
-        for (k, hr) in cache.k.iter_mut().zip(&H) {
-            let k = &mut k.as_mut_slice()[..w];
-            k.fill(0.0);
-            for (h, us) in hr.iter().zip(&self.u) {
-                for (ki, ui) in k.iter_mut().zip(us.as_slice()) {
+        let (n, w) = (self.dim(), self.width());
+        let (u, jac, dfdt) = (&self.u, self.step_jac.as_slice(), self.step_dfdt.as_slice());
+        for (r, (k, hr)) in cache.k.iter_mut().zip(&H).enumerate() {
+            let k = k.as_mut_slice();
+            let ks = &mut k[..n];
+            ks.fill(0.0);
+            for (h, us) in hr.iter().zip(u) {
+                for (ki, ui) in ks.iter_mut().zip(us.as_slice()) {
                     *ki += h * ui;
                 }
+            }
+            if n < w {
+                let kq = &mut k[n..w];
+                Self::quadrature_formula(u, jac, dfdt, n, w, &QUADRATURE.dense[r], self.h_old, kq);
             }
         }
         cache.ready = true;
@@ -847,9 +1016,10 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         self.dense.get_mut().ready = false;
         self.y.as_mut_slice()[..y0.len()].copy_from_slice(y0);
         self.f_fresh = false;
+        self.jac_fresh = false;
         self.h = 0.0;
         self.h_acc = 0.0;
-        self.err_acc = 0.0;
+        self.err_acc_pow = 0.0;
         self.reject = false;
         self.tstop = None;
         self.stats = Stats {
@@ -878,9 +1048,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         {
             return Ok(StepOutcome::StopTime);
         }
-        if !self.f_fresh {
-            self.eval_f()?;
-        }
+        self.linearize()?;
         if self.h == 0.0 {
             self.h = match self.config.step.initial_step {
                 Some(h) => h.min(self.h_max()),
@@ -891,7 +1059,6 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         // Attempts overwrite the increments the dense output reads.
         self.h_old = 0.0;
         self.dense.get_mut().ready = false;
-        self.differentiate()?;
         let expo = 1.0 / (EMBEDDED_ORDER as f64 + 1.0);
         let safe = self.config.safety;
         let (fac1, fac2) = (1.0 / self.config.fac_min, 1.0 / self.config.fac_max);
@@ -943,24 +1110,33 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
                 }
             }
             let err = self.error_norm();
-            let mut fac = (err.powf(expo) / safe).clamp(fac2, fac1);
+            // The one power of the step: Gustafsson's (err²/err_acc)^(1/5) is
+            // err_pow² / err_acc^(1/5), the latter kept from the last accepted step.
+            let err_pow = err.powf(expo);
+            let mut fac = (err_pow / safe).clamp(fac2, fac1);
             let mut h_new = h / fac;
             if err <= 1.0 {
                 self.stats.steps += 1;
                 if self.config.predictive {
                     if self.stats.steps > 1 {
-                        let facgus = ((self.h_acc / h) * (err * err / self.err_acc).powf(expo)
+                        let facgus = ((self.h_acc / h) * (err_pow * err_pow / self.err_acc_pow)
                             / safe)
                             .clamp(fac2, fac1);
                         fac = fac.max(facgus);
                         h_new = h / fac;
                     }
                     self.h_acc = h;
-                    self.err_acc = err.max(1e-2);
+                    // max(err, 1e-2)^(1/5), as rodas.f floors the remembered error.
+                    self.err_acc_pow = err_pow.max(ERR_FLOOR_POW);
                 }
                 std::mem::swap(&mut self.y_old, &mut self.y);
                 std::mem::swap(&mut self.y, &mut self.y_new);
+                if self.nq > 0 {
+                    self.step_jac.clone_from(&self.jac);
+                    self.step_dfdt.clone_from(&self.dfdt);
+                }
                 self.f_fresh = false;
+                self.jac_fresh = false;
                 self.t_old = self.t;
                 self.h_old = h;
                 // Land on the stop time exactly, not on t + (ts - t), which can round off it.
@@ -1074,9 +1250,14 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
 
     fn derivative(&mut self) -> Result<&[f64], SolverError> {
         // f at the current point is what the next step starts with: evaluating it here
-        // saves the step its own evaluation.
+        // saves the step its own evaluation (and with a fused evaluation, its derivatives).
+        // The derivatives only where a step follows: not at the stop time just reached.
         if !self.f_fresh {
-            self.eval_f()?;
+            if self.tstop.is_some() && self.problem.has_rhs_and_jacobian() {
+                self.linearize()?;
+            } else {
+                self.eval_f()?;
+            }
         }
         Ok(&self.f.as_slice()[..self.n])
     }
@@ -1087,5 +1268,16 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
 
     fn stats(&self) -> Stats {
         self.stats.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_floor_is_a_hundredth_to_the_controllers_power() {
+        let expo = 1.0 / (EMBEDDED_ORDER as f64 + 1.0);
+        assert!((ERR_FLOOR_POW - 0.01f64.powf(expo)).abs() <= f64::EPSILON * ERR_FLOOR_POW);
     }
 }

@@ -86,6 +86,61 @@ pub const H: [[f64; STAGES]; 3] = [
     [11.419903575922262, 2.8879645146136994, 72.92137995996029, 80.12511834622643, -52.072871366152654, -59.78993625266729, -0.15582684282751913, 4.883087185713722],
 ];
 
+/// The quadratures' formulas. Nothing depends on a quadrature, so its rows of the stage
+/// equations are explicit: `u_i^Q = hγ (z_i + Σ_{j<i} (C_ij/h) u_j^Q)` with
+/// `z_i = g_i + h d_i ∂g/∂t + ∂g/∂y u_i^y`, that is `u^Q = h M z` with
+/// `M = γ (I − γ C)⁻¹` (which is Γ). Whatever the step takes from the increments through
+/// weights `v` — the new solution (`m`), the error estimate (`u_8`), the dense output's `k_r`
+/// (`H_r`) — it takes from the `z_i` through `h Mᵀ v`: for the solution, Hairer–Wanner's `b`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct QuadratureWeights {
+    /// `Mᵀ m`: `Q_1 = Q_0 + h Σ_i b_i z_i`.
+    pub solution: [f64; STAGES],
+    /// `Mᵀ e_8`: the error estimate `u_8^Q = h Σ_i e_i z_i`.
+    pub error: [f64; STAGES],
+    /// `Mᵀ H_r`: the dense output's `k_r^Q = h Σ_i w_ri z_i`.
+    pub dense: [[f64; STAGES]; 3],
+}
+
+/// [`QuadratureWeights`] of Rodas5P.
+pub const QUADRATURE: QuadratureWeights = {
+    let mut m = A[STAGES - 1];
+    m[STAGES - 1] = 1.0;
+    let mut e = [0.0; STAGES];
+    e[STAGES - 1] = 1.0;
+    QuadratureWeights {
+        solution: transposed_gamma_times(m),
+        error: transposed_gamma_times(e),
+        dense: [
+            transposed_gamma_times(H[0]),
+            transposed_gamma_times(H[1]),
+            transposed_gamma_times(H[2]),
+        ],
+    }
+};
+
+/// `Γᵀ v` with `Γ = γ (I − γ C)⁻¹`: back substitution in `(I − γ C)ᵀ x = v`, then `γ x`.
+const fn transposed_gamma_times(v: [f64; STAGES]) -> [f64; STAGES] {
+    let mut x = [0.0; STAGES];
+    let mut i = STAGES;
+    while i > 0 {
+        i -= 1;
+        let mut s = v[i];
+        let mut k = i + 1;
+        while k < STAGES {
+            s += GAMMA * C[k][i] * x[k];
+            k += 1;
+        }
+        x[i] = s;
+    }
+    let mut i = 0;
+    while i < STAGES {
+        x[i] *= GAMMA;
+        i += 1;
+    }
+    x
+}
+
 /// Order of the method.
 pub const ORDER: u32 = 5;
 
@@ -277,6 +332,40 @@ mod tests {
             assert!(*defect < 1e-12, "order {}: defect {defect:e}", q + 1);
         }
         assert!(d[5] > 1e-4, "order 6 holds too? {:e}", d[5]);
+    }
+
+    /// The quadratures' weights are Γᵀ times the increments' weights: Hairer–Wanner's b for
+    /// the solution, and the same transformation for the error estimate and the dense rows.
+    #[test]
+    fn quadrature_weights_are_gamma_transposed_times_the_increment_weights() {
+        let gamma = gamma_matrix();
+        let (m, _) = increment_weights();
+        let mut e = [0.0; S];
+        e[S - 1] = 1.0;
+        let cases = [
+            (QUADRATURE.solution, row_times(&m, &gamma)),
+            (QUADRATURE.error, row_times(&e, &gamma)),
+            (QUADRATURE.dense[0], row_times(&H[0], &gamma)),
+            (QUADRATURE.dense[1], row_times(&H[1], &gamma)),
+            (QUADRATURE.dense[2], row_times(&H[2], &gamma)),
+        ];
+        for (got, want) in cases {
+            for i in 0..S {
+                assert!(
+                    (got[i] - want[i]).abs() <= 1e-12 * want[i].abs().max(1.0),
+                    "{got:?} vs {want:?}"
+                );
+            }
+        }
+        // For Q' = g(t) the step is Q + h Σ b_i g(t + c_i h) + h² (Σ b_i d_i) g'(t): a rule
+        // of order 5 when Σ b = 1, Σ b (c + d) = 1/2 and Σ b c^k = 1/(k + 1) for k = 2..4.
+        let b = QUADRATURE.solution;
+        for k in 0..5 {
+            let s: f64 = (0..S)
+                .map(|i| b[i] * (NODES[i].powi(k) + if k == 1 { D[i] } else { 0.0 }))
+                .sum();
+            assert!((s - 1.0 / f64::from(k + 1)).abs() < 1e-12, "k = {k}: {s}");
+        }
     }
 
     /// Order 4 for the embedded solution (the last stage point), not 5.
