@@ -11,6 +11,9 @@ use evsim::sim::SolverKind;
 /// A backend, as the command line names it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Solver {
+    /// The fastest backend for the scenario and tolerance: rodas, or rk45 below rtol 1e-10 on
+    /// drives that never brake with the battery cut off (the rule in evsim::sim's backend.rs).
+    Auto,
     /// SUNDIALS CVODE (BDF, Newton, dense LU).
     Cvode,
     /// Native Dormand–Prince 5(4).
@@ -22,6 +25,7 @@ pub enum Solver {
 impl From<Solver> for SolverKind {
     fn from(s: Solver) -> Self {
         match s {
+            Solver::Auto => SolverKind::Auto,
             Solver::Cvode => SolverKind::Cvode,
             Solver::Rk45 => SolverKind::Rk45,
             Solver::Rodas => SolverKind::Rodas,
@@ -160,11 +164,7 @@ pub struct SolverArgs {
 }
 
 pub fn default_solver() -> Solver {
-    if SolverKind::Cvode.available() {
-        Solver::Cvode
-    } else {
-        Solver::Rk45
-    }
+    Solver::Auto
 }
 
 #[derive(Debug, Args)]

@@ -4,21 +4,48 @@
 //!
 //! Adding a backend: a variant here (kind, settings, config) and its arm in
 //! [`integrate`]; the driver, the model and the observers stay as they are.
+//!
+//! # The `auto` rule
+//!
+//! [`SolverKind::Auto`], the default, is resolved per scenario and tolerance
+//! ([`SolverKind::resolve`]) to the backend that was fastest, meeting the tolerance, on the
+//! built-in drives (`benches/stiff.rs`, `sim::simulate` end to end; the numbers are in
+//! docs/PERFORMANCE.md):
+//!
+//! - **Rodas** at every rtol ≥ 1e-10, on every drive. It was the fastest of the three on
+//!   both built-in drives from rtol 1e-3 to 1e-10 — level with RK45 on `seed` at 1e-10, 2–4×
+//!   ahead of it from 1e-8 up, 35–90× ahead on `full-stop` — with errors against CVODE at
+//!   1e-12 within 1.5 rtol. CVODE was never the fastest (2–10× behind Rodas).
+//! - **RK45** below rtol 1e-10 on a drive where the brakes never act with the battery cut
+//!   off: there nothing can stop the wheels inside the brake's saturation band, the
+//!   stiffest mode of the model (|λ| ≈ 1e4 s⁻¹), and RK45's cost stays bounded by the
+//!   battery-connected mode at the lowest ratio (|λ| ≈ 370 s⁻¹, about 1500 steps on `seed`);
+//!   Rodas' steps grow like rtol^(-1/5) and cost 2.5× more each, and on `seed` at 1e-11 and
+//!   1e-12 RK45 was 1.6–1.8× faster.
+//! - **Rodas** below 1e-10 on a drive that brakes with the battery cut off (`cutoff =
+//!   non-positive` and a negative stick): the car can stop, the wheels enter the band, and
+//!   RK45 is held to |hλ| ≲ 3.3 there (`full-stop`: 34 000 RK45 steps, 10–60× slower).
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::model::Mode;
 use crate::ode::{
     Counted, DriverOptions, HybridSystem, JacobianSource, Observer, QuadratureControl, SolverError,
     Stats, StepControl, Tolerances, driver,
 };
 use crate::rk45::{Rk45, Rk45Config};
 use crate::rodas::{Rodas, RodasConfig};
+use crate::scenario::Scenario;
 
-/// A backend.
+/// A backend, or [`SolverKind::Auto`]: the fastest one for the scenario and tolerance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SolverKind {
+    /// The backend the rule of this module's docs picks for the scenario and tolerance
+    /// ([`SolverKind::resolve`]): Rodas, or RK45 at rtol below 1e-10 where the drive cannot
+    /// enter the brake's saturation band.
+    Auto,
     /// SUNDIALS CVODE: variable-order BDF (or Adams) with Newton and a dense direct linear
     /// solver (feature `sundials`).
     Cvode,
@@ -29,14 +56,14 @@ pub enum SolverKind {
 }
 
 impl SolverKind {
-    /// Every backend, available in this build or not.
+    /// Every backend, available in this build or not ([`SolverKind::Auto`] names none).
     pub const ALL: [SolverKind; 3] = [SolverKind::Cvode, SolverKind::Rk45, SolverKind::Rodas];
 
-    /// Whether this build has the backend.
+    /// Whether this build has the backend (`auto` always resolves to one it has).
     pub fn available(self) -> bool {
         match self {
             SolverKind::Cvode => cfg!(feature = "sundials"),
-            SolverKind::Rk45 | SolverKind::Rodas => true,
+            SolverKind::Auto | SolverKind::Rk45 | SolverKind::Rodas => true,
         }
     }
 
@@ -48,13 +75,9 @@ impl SolverKind {
             .collect()
     }
 
-    /// The default backend of this build.
+    /// The default: [`SolverKind::Auto`].
     pub fn default_kind() -> SolverKind {
-        if SolverKind::Cvode.available() {
-            SolverKind::Cvode
-        } else {
-            SolverKind::Rk45
-        }
+        SolverKind::Auto
     }
 
     /// Another backend of this build than `self`, if there is one (a tolerance study's
@@ -65,14 +88,53 @@ impl SolverKind {
             .find(|&k| k != self)
     }
 
+    /// The backend that runs `scenario` at `rtol`: `self`, or for [`SolverKind::Auto`] the
+    /// rule of this module's docs. Scenarios the rule cannot read (an invalid profile)
+    /// get Rodas, the choice that is never far from the fastest.
+    pub fn resolve(self, scenario: &Scenario, rtol: f64) -> SolverKind {
+        match self {
+            SolverKind::Auto => {
+                let band = brakes_act_with_battery_cut_off(scenario).unwrap_or(true);
+                SolverKind::auto_choice(rtol, band)
+            }
+            kind => kind,
+        }
+    }
+
+    /// The rule: RK45 below rtol 1e-10 where the drive cannot enter the brake's saturation
+    /// band (`may_enter_band` false), Rodas otherwise.
+    pub fn auto_choice(rtol: f64, may_enter_band: bool) -> SolverKind {
+        if rtol < AUTO_RK45_BELOW && !may_enter_band {
+            SolverKind::Rk45
+        } else {
+            SolverKind::Rodas
+        }
+    }
+
     /// The name used on the command line and in reports.
     pub fn name(self) -> &'static str {
         match self {
+            SolverKind::Auto => "auto",
             SolverKind::Cvode => "cvode",
             SolverKind::Rk45 => "rk45",
             SolverKind::Rodas => "rodas",
         }
     }
+}
+
+/// Below this rtol the auto rule picks RK45 on drives that cannot enter the brake band.
+const AUTO_RK45_BELOW: f64 = 1e-10;
+
+/// Whether some segment of the drive has the brakes applied with the battery cut off: the
+/// only mode in which nothing opposes the brakes, so the car can stop and the wheels enter
+/// the saturation band (with the battery connected, the motor holds the wheels out of it).
+fn brakes_act_with_battery_cut_off(scenario: &Scenario) -> Result<bool> {
+    let profile = scenario.drive_profile()?;
+    let (_, t_end) = scenario.horizon()?;
+    Ok(profile.segments(t_end).iter().any(|s| {
+        let mode = Mode::new(s.sign, scenario.variants.cutoff);
+        mode.brakes_applied && !mode.battery_connected
+    }))
 }
 
 impl std::fmt::Display for SolverKind {
@@ -84,10 +146,10 @@ impl std::fmt::Display for SolverKind {
 impl std::str::FromStr for SolverKind {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        SolverKind::ALL
-            .into_iter()
+        std::iter::once(SolverKind::Auto)
+            .chain(SolverKind::ALL)
             .find(|k| k.name() == s)
-            .ok_or_else(|| Error::invalid("solver", s, "must be one of cvode, rk45, rodas"))
+            .ok_or_else(|| Error::invalid("solver", s, "must be one of auto, cvode, rk45, rodas"))
     }
 }
 
@@ -220,6 +282,11 @@ impl BackendConfig {
         };
         step.validate()?;
         match kind {
+            SolverKind::Auto => Err(Error::Unsupported(
+                "solver 'auto' names a backend only for a scenario and tolerance \
+                 (SolverKind::resolve)"
+                    .into(),
+            )),
             SolverKind::Rodas => Ok(BackendConfig::Rodas(RodasConfig {
                 tolerances,
                 step,

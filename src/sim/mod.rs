@@ -36,7 +36,7 @@ pub const DEFAULT_MAX_RESTARTS: u64 = 100_000;
 /// Solver and output options of a simulation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SimOptions {
-    /// Backend.
+    /// Backend; [`SolverKind::Auto`] (the default) picks one per scenario and tolerance.
     pub solver: SolverKind,
     /// Relative tolerance, in [0, 1).
     pub rtol: f64,
@@ -99,8 +99,19 @@ impl SimOptions {
         }
     }
 
+    /// These options with [`SolverKind::Auto`] resolved for `scenario` (the backend that
+    /// runs it).
+    pub fn resolved(&self, scenario: &Scenario) -> SimOptions {
+        SimOptions {
+            solver: self.solver.resolve(scenario, self.rtol),
+            ..self.clone()
+        }
+    }
+
     /// Check every option and build the backend's configuration: the one validation a run
-    /// does.
+    /// does. With [`SolverKind::Auto`], not yet resolved for a scenario, the configuration
+    /// is the one the rule picks for a drive that may enter the brake band (Rodas): every
+    /// option is checked all the same.
     pub fn validate(&self) -> Result<BackendConfig> {
         if !self.solver.available() {
             return Err(Error::Unsupported(format!(
@@ -132,8 +143,12 @@ impl SimOptions {
                 "must be finite and > 0",
             ));
         }
+        let solver = match self.solver {
+            SolverKind::Auto => SolverKind::auto_choice(self.rtol, true),
+            kind => kind,
+        };
         let config = BackendConfig::new(
-            self.solver,
+            solver,
             self.tolerances(),
             self.step_limits,
             BackendSettings {
@@ -227,7 +242,7 @@ pub struct EventRecord {
 pub struct Simulation {
     /// Scenario name.
     pub scenario: String,
-    /// Backend.
+    /// The backend that ran ([`SolverKind::Auto`] resolved).
     pub solver: SolverKind,
     /// Relative tolerance.
     pub rtol: f64,
@@ -294,6 +309,7 @@ pub fn simulate(
     options: &SimOptions,
 ) -> std::result::Result<Simulation, SimError> {
     scenario.validate()?;
+    let options = &options.resolved(scenario);
     let backend = options.validate()?;
     let profile = scenario.drive_profile()?;
     let (t0, t_end) = scenario.horizon()?;
