@@ -11,18 +11,19 @@ use evsim::scenario::Scenario;
 use evsim::ode::JacobianSource as Jacobian;
 use evsim::sim::{CvodeSettings, SimOptions, SolverKind, simulate};
 
-/// (label, solver, Jacobian) for every backend configuration this build has.
+/// (label, solver, Jacobian) for every backend this build has, and CVODE once more with
+/// difference-quotient Jacobians (the labels scripts/bench_report.py reads).
 fn backends() -> Vec<(&'static str, SolverKind, Jacobian)> {
-    let mut all = Vec::new();
+    let mut all: Vec<_> = SolverKind::available_kinds()
+        .into_iter()
+        .map(|k| match k {
+            SolverKind::Cvode => ("cvode-analytic-jac", k, Jacobian::Analytic),
+            _ => (k.name(), k, Jacobian::Analytic),
+        })
+        .collect();
     if SolverKind::Cvode.available() {
-        all.push(("cvode-analytic-jac", SolverKind::Cvode, Jacobian::Analytic));
-        all.push((
-            "cvode-dq-jac",
-            SolverKind::Cvode,
-            Jacobian::DifferenceQuotient,
-        ));
+        all.push(("cvode-dq-jac", SolverKind::Cvode, Jacobian::DifferenceQuotient));
     }
-    all.push(("rk45", SolverKind::Rk45, Jacobian::Analytic));
     all
 }
 

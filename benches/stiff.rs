@@ -1,12 +1,15 @@
-//! Every backend through `sim::simulate` end to end (driver, observers, output grid) with its
-//! error against a tight reference; Rodas5P against RK45 and CVODE on the EV drives and on
-//! Van der Pol (ε = 1e-6) at the integrator level; all in one process, interleaved: each round times every backend once, in rotated order, so a noisy
-//! neighbour slows them all alike. Prints the median time per drive with its range over the
-//! rounds, the steps, and the cost per step; then the same cases through criterion.
+//! Every backend through `sim::simulate` end to end (driver, three observers, the 0.1 s
+//! output grid) on both built-in drives from rtol 1e-4 to 1e-12, with each run's error
+//! against CVODE at rtol 1e-12 (the evidence of the `auto` rule); then the integrators
+//! alone on the EV drives (fixed-size and heap storage) and on Van der Pol (ε = 1e-6). All
+//! in one process, interleaved: each round times every case of a group once, in rotated
+//! order, so a noisy neighbour slows them all alike. Prints the median time per run with
+//! its range over the rounds, the steps, the cost per step and the ratio to the group's
+//! fastest; then the same cases through criterion.
 //!
-//! `cargo bench --bench stiff` (EVSIM_BENCH_ROUNDS sets the rounds, 31 by default). The drive
-//! is `tests/support/drive.rs`: evsim's driver (segments, stop times, band events and
-//! restarts) on a backend built here, without `sim::simulate`'s outputs.
+//! `cargo bench --bench stiff` (EVSIM_BENCH_ROUNDS sets the rounds, 31 by default). The
+//! integrator-level drive is `tests/support/drive.rs`: evsim's driver (segments, stop times,
+//! band events and restarts) on a backend built here, without `sim::simulate`'s outputs.
 
 #[path = "../tests/support/drive.rs"]
 mod drive;
@@ -22,6 +25,7 @@ use evsim::rk45::{Rk45, Rk45Config};
 use evsim::rodas::{Rodas, RodasConfig};
 use evsim::scenario::Scenario;
 use evsim::sim::{SimOptions, Simulation, SolverKind, simulate};
+use evsim::storage::Fixed;
 
 /// One measured case: runs once, returns (accepted steps, a value of the result).
 struct Case {
@@ -45,9 +49,22 @@ fn rk45_config(rtol: f64) -> Rk45Config {
     }
 }
 
+/// The integrators as `sim::integrate` builds them: native quadratures under the
+/// simulation's control, on fixed-size storage (2 states, 7 quadratures in vectors 10
+/// wide) and, for comparison, on the heap; CVODE with the quadratures as states.
 fn drive_cases(scenario: &Scenario, rtol: f64) -> Vec<Case> {
-    let (model, segments, y0) = drive::setup(scenario);
+    let (model, segments, y0) = drive::setup_native(scenario);
     let t0 = segments[0].t0;
+    let control = evsim::sim::quadrature_control(rtol);
+    let rodas_config = move |rtol| RodasConfig {
+        quadratures: control.clone(),
+        ..rodas_config(rtol)
+    };
+    let control = evsim::sim::quadrature_control(rtol);
+    let rk45_config = move |rtol| Rk45Config {
+        quadratures: control.clone(),
+        ..rk45_config(rtol)
+    };
     let name = format!("{} {rtol:e}", scenario.name);
     fn case<I: Integrator<Problem = evsim::ode::Counted<EvModel>>>(
         label: String,
@@ -67,40 +84,44 @@ fn drive_cases(scenario: &Scenario, rtol: f64) -> Vec<Case> {
     let mut cases = Vec::new();
     {
         let (m, y) = (model.clone(), y0);
+        let cfg = rodas_config(rtol);
         cases.push(case(
             format!("{name} rodas5p fixed"),
             segments.clone(),
-            move || Rodas::new_fixed(m.clone(), t0, &y, &rodas_config(rtol)).unwrap(),
+            move || Rodas::<_, Fixed<2, 10>>::with_storage(m.clone(), t0, &y, &cfg).unwrap(),
         ));
     }
     {
         let (m, y) = (model.clone(), y0);
+        let cfg = rodas_config(rtol);
         cases.push(case(
             format!("{name} rodas5p heap"),
             segments.clone(),
-            move || Rodas::new(m.clone(), t0, &y, &rodas_config(rtol)).unwrap(),
+            move || Rodas::new(m.clone(), t0, &y, &cfg).unwrap(),
         ));
     }
     {
         let (m, y) = (model.clone(), y0);
+        let cfg = rk45_config(rtol);
         cases.push(case(
             format!("{name} rk45 fixed"),
             segments.clone(),
-            move || Rk45::new_fixed(m.clone(), t0, &y, &rk45_config(rtol)).unwrap(),
+            move || Rk45::<_, Fixed<2, 10>>::with_storage(m.clone(), t0, &y, &cfg).unwrap(),
         ));
     }
     {
         let (m, y) = (model.clone(), y0);
+        let cfg = rk45_config(rtol);
         cases.push(case(
             format!("{name} rk45 heap"),
             segments.clone(),
-            move || Rk45::new(m.clone(), t0, &y, &rk45_config(rtol)).unwrap(),
+            move || Rk45::new(m.clone(), t0, &y, &cfg).unwrap(),
         ));
     }
     #[cfg(feature = "sundials")]
     {
         use evsim::cvode::{Cvode, CvodeConfig};
-        let (m, y) = (model.clone(), y0);
+        let (m, _, y) = drive::setup(scenario);
         cases.push(case(format!("{name} cvode"), segments.clone(), move || {
             let cfg = CvodeConfig {
                 tolerances: Tolerances::new(rtol, rtol),
@@ -209,16 +230,20 @@ fn all_cases() -> Vec<Vec<Case>> {
         reference(&Scenario::seed()),
         reference(&Scenario::full_stop()),
     );
-    vec![
-        simulate_cases(&Scenario::seed(), 1e-6, &seed),
-        simulate_cases(&Scenario::seed(), 1e-8, &seed),
-        simulate_cases(&Scenario::full_stop(), 1e-6, &full_stop),
-        simulate_cases(&Scenario::full_stop(), 1e-8, &full_stop),
+    let mut groups = Vec::new();
+    for rtol in [1e-4, 1e-6, 1e-8, 1e-10, 1e-11, 1e-12] {
+        groups.push(simulate_cases(&Scenario::seed(), rtol, &seed));
+    }
+    for rtol in [1e-4, 1e-6, 1e-8, 1e-10, 1e-12] {
+        groups.push(simulate_cases(&Scenario::full_stop(), rtol, &full_stop));
+    }
+    groups.extend([
         drive_cases(&Scenario::seed(), 1e-6),
         drive_cases(&Scenario::seed(), 1e-8),
         drive_cases(&Scenario::full_stop(), 1e-8),
         vdp_cases(1e-6),
-    ]
+    ]);
+    groups
 }
 
 fn median(v: &mut [f64]) -> f64 {
