@@ -34,9 +34,11 @@ check() {
   echo "memcheck: ok    $name ($(grep -E 'definitely lost|All heap blocks' "$log" | head -n 1 | sed 's/^==[0-9]*== *//'))"
 }
 
-check simulate-seed      0 target/release/evsim simulate --scenario seed --csv "$logdir/seed.csv"
-check simulate-full-stop 0 target/release/evsim simulate --scenario full-stop --json
-check simulate-failure   1 target/release/evsim simulate --max-steps 20 --csv "$logdir/fail.csv"
+# CVODE named: the default (auto) picks a native backend, and the C resources are the point.
+check simulate-seed      0 target/release/evsim simulate --scenario seed --solver cvode --csv "$logdir/seed.csv"
+check simulate-full-stop 0 target/release/evsim simulate --scenario full-stop --solver cvode --json
+check simulate-failure   1 target/release/evsim simulate --solver cvode --max-steps 20 --csv "$logdir/fail.csv"
+check simulate-auto      0 target/release/evsim simulate --scenario full-stop
 check bad-input          2 target/release/evsim simulate --rtol 2
 check cv_roberts_dns     0 target/release/examples/cv_roberts_dns
 # Tests run single-threaded under valgrind, the panicking one included.

@@ -214,6 +214,25 @@ pub(crate) fn eval_rhs<P: crate::ode::OdeSystem + ?Sized>(
     }
 }
 
+/// The first of the first `len` values of `v` that is not finite, with its index. The usual
+/// answer, none, takes one branch-free pass over the whole slice (whose padding is zero):
+/// an infinity or a NaN has every exponent bit set, and or-ing integers vectorizes where
+/// adding floats cannot be reordered.
+#[inline(always)]
+pub(crate) fn non_finite(v: &[f64], len: usize) -> Option<(usize, f64)> {
+    const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
+    let all_ones = v.iter().fold(0u64, |acc, x| {
+        acc | u64::from(x.to_bits() & EXPONENT == EXPONENT)
+    });
+    if all_ones == 0 {
+        return None;
+    }
+    v[..len]
+        .iter()
+        .position(|x| !x.is_finite())
+        .map(|i| (i, v[i]))
+}
+
 /// Absolute tolerances of the error test, lane by lane over a vector of `width`: the states'
 /// `atol`, then the quadratures' under `control`, infinite where a quadrature is out of the
 /// error test (its weighted error is then exactly 0) and on the padding. Also the number of
@@ -260,6 +279,27 @@ mod tests {
         assert_eq!(Heap::states(5), 5);
         assert_eq!(Heap::width(2, 7), 9);
         assert_eq!(<Vec<f64> as Buffer>::zeroed(4).len(), 4);
+    }
+
+    #[test]
+    fn non_finite_values_are_found_and_finite_ones_pass() {
+        let mut v = [
+            1.0,
+            -2.5e300,
+            0.0,
+            -0.0,
+            f64::MIN_POSITIVE,
+            5e-324,
+            0.0,
+            0.0,
+        ];
+        assert_eq!(non_finite(&v, 6), None);
+        for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            v[4] = bad;
+            let (i, x) = non_finite(&v, 6).unwrap();
+            assert_eq!(i, 4);
+            assert!(!x.is_finite());
+        }
     }
 
     #[test]

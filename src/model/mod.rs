@@ -249,7 +249,7 @@ impl EvModel {
 
     /// θ(t) on the current segment, clamped to the segment's angles (a solver may evaluate
     /// a hair outside it).
-    #[inline]
+    #[inline(always)]
     pub fn stick_angle(&self, t: f64) -> f64 {
         (self.segment.theta0 + (t - self.segment.t0) * self.theta_rate)
             .clamp(self.theta_range.0, self.theta_range.1)
@@ -286,7 +286,7 @@ impl EvModel {
     }
 
     /// CVT ratio m(θ): m_min for θ ≤ 0, rising linearly to m_max at 45°.
-    #[inline]
+    #[inline(always)]
     pub fn gear_ratio(&self, theta: f64) -> f64 {
         let p = &self.params;
         if theta <= 0.0 {
@@ -297,12 +297,12 @@ impl EvModel {
     }
 
     /// sat(x/δ) ∈ [−1, 1].
-    #[inline]
+    #[inline(always)]
     fn saturation(&self, omega_w: f64) -> f64 {
         (omega_w * self.inv.delta).clamp(-1.0, 1.0)
     }
 
-    #[inline]
+    #[inline(always)]
     fn point(&self, t: f64, y: &[f64]) -> Point {
         let p = &self.params;
         let ratio = self.gear_ratio(self.stick_angle(t));
@@ -689,7 +689,7 @@ impl EvModel {
         dgdt[E_MOTOR_FRICTION - Q0] = 2.0 * b * r.omega_m * r.dwm;
     }
 
-    #[inline]
+    #[inline(always)]
     fn fill_states(&self, pt: &Point, dy: &mut [f64]) {
         let p = &self.params;
         let (alpha, b, inv_rt) = (p.torque_constant, p.viscous_friction, self.inv.tire_radius);
@@ -699,7 +699,7 @@ impl EvModel {
             ((alpha * i - b * pt.omega_m) * pt.inv_ratio - (b * pt.omega_w + pt.brake)) * inv_rt;
     }
 
-    #[inline]
+    #[inline(always)]
     fn fill_quadratures(&self, pt: &Point, y: &[f64], dq: &mut [f64]) {
         let b = self.params.viscous_friction;
         let i = pt.current;

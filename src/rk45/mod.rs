@@ -24,7 +24,7 @@ use crate::ode::{
     CallbackError, Integrator, OdeSystem, QuadratureControl, SolverError, Stats, StepControl,
     StepOutcome, Tolerances,
 };
-use crate::storage::{Buffer, Fixed, Heap, Storage, error_weights, eval_rhs};
+use crate::storage::{Buffer, Fixed, Heap, Storage, error_weights, eval_rhs, non_finite};
 use tableau::{A, C, D, E};
 
 use std::cell::RefCell;
@@ -275,11 +275,9 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
         };
         let k = self.k[stage].as_mut_slice();
         eval_rhs(&mut self.problem, t, y, k, n, nq)?;
-        let k = &k[..n + nq];
-        if let Some(i) = k.iter().position(|v| !v.is_finite()) {
+        if let Some((i, v)) = non_finite(k, n + nq) {
             return Err(CallbackError::Recoverable(format!(
-                "non-finite derivative dy[{i}]/dt = {}",
-                k[i]
+                "non-finite derivative dy[{i}]/dt = {v}"
             )));
         }
         Ok(())
@@ -313,10 +311,7 @@ impl<P: OdeSystem, S: Storage> Rk45<P, S> {
             t,
             source,
         })?;
-        if self.k[0].as_slice()[..n + nq]
-            .iter()
-            .any(|v| !v.is_finite())
-        {
+        if non_finite(self.k[0].as_slice(), n + nq).is_some() {
             return Err(SolverError::NonFinite { t });
         }
         self.k1_fresh = true;
@@ -714,7 +709,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rk45<P, S> {
                 self.h = h_new;
                 self.stats.last_step = h;
                 self.stats.current_step = h_new;
-                if self.y.as_slice().iter().any(|v| !v.is_finite()) {
+                if non_finite(self.y.as_slice(), self.total()).is_some() {
                     return Err(SolverError::NonFinite { t: self.t });
                 }
                 if last {

@@ -53,7 +53,9 @@ use crate::ode::{
     BackendFailure, CallbackError, Integrator, OdeSystem, QuadratureControl, SolverError, Stats,
     StepControl, StepOutcome, Tolerances,
 };
-use crate::storage::{Buffer, Fixed, Heap, IndexBuffer, Storage, error_weights, eval_rhs};
+use crate::storage::{
+    Buffer, Fixed, Heap, IndexBuffer, Storage, error_weights, eval_rhs, non_finite,
+};
 use tableau::{A, C, D, GAMMA, H, NODES, QUADRATURE, STAGES};
 
 const UROUND: f64 = f64::EPSILON;
@@ -226,21 +228,6 @@ enum StageFailure {
 
 fn callback(what: &'static str, t: f64) -> impl FnOnce(CallbackError) -> SolverError {
     move |source| SolverError::Callback { what, t, source }
-}
-
-/// The first of the first `len` values of `v` that is not finite, with its index. The usual
-/// answer, none, takes one pass of multiplications by zero (NaN for an infinity or a NaN)
-/// over the whole slice, whose padding is zero.
-#[inline(always)]
-fn non_finite(v: &[f64], len: usize) -> Option<(usize, f64)> {
-    let probe = v.iter().fold(0.0, |acc, x| acc + x * 0.0);
-    if probe == 0.0 {
-        return None;
-    }
-    v[..len]
-        .iter()
-        .position(|x| !x.is_finite())
-        .map(|i| (i, v[i]))
 }
 
 impl<P: OdeSystem, S: Storage> Rodas<P, S> {
@@ -1157,7 +1144,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
                 self.h = if last { h_proposed } else { h_new };
                 self.stats.last_step = h;
                 self.stats.current_step = self.h;
-                if self.y.as_slice().iter().any(|v| !v.is_finite()) {
+                if non_finite(self.y.as_slice(), self.n + self.nq).is_some() {
                     return Err(SolverError::NonFinite { t: self.t });
                 }
                 if last {
@@ -1235,15 +1222,24 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         let th1 = 1.0 - th;
         let (y0, y1) = (self.y_old.as_slice(), self.y.as_slice());
         let [k0, k1, k2] = &cache.k;
-        let (k0, k1, k2) = (k0.as_slice(), k1.as_slice(), k2.as_slice());
-        for i in 0..total {
-            let q = k0[i] + th * (k1[i] + th * k2[i]);
-            out[i] = if k == 0 {
-                th1 * y0[i] + th * (y1[i] + th1 * q)
-            } else {
-                let dq = k1[i] + 2.0 * th * k2[i];
-                (y1[i] - y0[i] + (1.0 - 2.0 * th) * q + th * th1 * dq) / h
-            };
+        let lanes = out
+            .iter_mut()
+            .zip(k0.as_slice())
+            .zip(k1.as_slice())
+            .zip(k2.as_slice())
+            .zip(y0)
+            .zip(y1);
+        if k == 0 {
+            for (((((o, k0), k1), k2), y0), y1) in lanes {
+                let q = k0 + th * (k1 + th * k2);
+                *o = th1 * y0 + th * (y1 + th1 * q);
+            }
+        } else {
+            for (((((o, k0), k1), k2), y0), y1) in lanes {
+                let q = k0 + th * (k1 + th * k2);
+                let dq = k1 + 2.0 * th * k2;
+                *o = (y1 - y0 + (1.0 - 2.0 * th) * q + th * th1 * dq) / h;
+            }
         }
         Ok(())
     }
