@@ -6,9 +6,9 @@ use std::time::Duration;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
 use evsim::model::{EvModel, MOMENTUM, N_STATES, StickProfile};
-use evsim::ode::OdeSystem;
-use evsim::scenario::Scenario;
 use evsim::ode::JacobianSource as Jacobian;
+use evsim::ode::OdeSystem;
+use evsim::scenario::{Scenario, ScenarioSpec};
 use evsim::sim::{CvodeSettings, SimOptions, SolverKind, simulate};
 
 /// (label, solver, Jacobian) for every backend this build has, and CVODE once more with
@@ -22,7 +22,11 @@ fn backends() -> Vec<(&'static str, SolverKind, Jacobian)> {
         })
         .collect();
     if SolverKind::Cvode.available() {
-        all.push(("cvode-dq-jac", SolverKind::Cvode, Jacobian::DifferenceQuotient));
+        all.push((
+            "cvode-dq-jac",
+            SolverKind::Cvode,
+            Jacobian::DifferenceQuotient,
+        ));
     }
     all
 }
@@ -74,10 +78,11 @@ fn horizon(c: &mut Criterion) {
     let mut group = c.benchmark_group("horizon/full-stop-1e-8");
     group.sample_size(10);
     for cycles in [1u32, 4, 16] {
-        let scenario = Scenario {
+        let scenario = Scenario::new(ScenarioSpec {
             cycles,
-            ..Scenario::full_stop()
-        };
+            ..Scenario::full_stop().into_spec()
+        })
+        .unwrap();
         for (label, solver, jacobian) in backends().into_iter().filter(|b| b.0 != "cvode-dq-jac") {
             let options = SimOptions {
                 solver,

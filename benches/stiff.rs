@@ -55,12 +55,12 @@ fn rk45_config(rtol: f64) -> Rk45Config {
 fn drive_cases(scenario: &Scenario, rtol: f64) -> Vec<Case> {
     let (model, segments, y0) = drive::setup_native(scenario);
     let t0 = segments[0].t0;
-    let control = evsim::sim::quadrature_control(rtol);
+    let control = evsim::sim::quadrature_control(&evsim::model::Layout::base(), rtol);
     let rodas_config = move |rtol| RodasConfig {
         quadratures: control.clone(),
         ..rodas_config(rtol)
     };
-    let control = evsim::sim::quadrature_control(rtol);
+    let control = evsim::sim::quadrature_control(&evsim::model::Layout::base(), rtol);
     let rk45_config = move |rtol| Rk45Config {
         quadratures: control.clone(),
         ..rk45_config(rtol)

@@ -114,3 +114,40 @@ fn the_brake_band_is_where_rk45_explodes() {
     let auto = simulate(&Scenario::seed(), &SimOptions::new(SolverKind::Auto, 1e-12)).unwrap();
     assert_eq!(auto.solver, SolverKind::Rk45);
 }
+
+/// Stick–slip brakes have no saturation band (a stopped wheel is a stuck mode), so the rule
+/// picks RK45 at every tolerance; the premise in the runs: on `realistic` and on
+/// `full-stop` with stick–slip brakes RK45 takes fewer steps than Rodas (each of them six
+/// evaluations, no Jacobian, no LU), and with saturated brakes the same drive still enters
+/// the band and RK45's steps explode.
+#[test]
+fn stick_slip_brakes_leave_nothing_stiff() {
+    use evsim::model::BrakeFriction;
+    let stick_slip = Scenario::full_stop()
+        .with(|s| s.elements.brake_friction = BrakeFriction::StickSlip)
+        .unwrap();
+    for scenario in [Scenario::realistic(), stick_slip] {
+        for rtol in [1e-4, 1e-8, 1e-11] {
+            assert_eq!(SolverKind::Auto.resolve(&scenario, rtol), SolverKind::Rk45);
+            let rk = simulate(&scenario, &SimOptions::new(SolverKind::Rk45, rtol)).unwrap();
+            let rodas = simulate(&scenario, &SimOptions::new(SolverKind::Rodas, rtol)).unwrap();
+            assert!(
+                rk.stats.steps < rodas.stats.steps,
+                "{} rtol {rtol:e}: rk45 {} vs rodas {}",
+                scenario.name,
+                rk.stats.steps,
+                rodas.stats.steps
+            );
+        }
+    }
+    let saturated = Scenario::realistic()
+        .with(|s| s.elements.brake_friction = BrakeFriction::Saturated)
+        .unwrap();
+    assert_eq!(
+        SolverKind::Auto.resolve(&saturated, 1e-8),
+        SolverKind::Rodas
+    );
+    let rk = simulate(&saturated, &SimOptions::new(SolverKind::Rk45, 1e-8)).unwrap();
+    let rodas = simulate(&saturated, &SimOptions::new(SolverKind::Rodas, 1e-8)).unwrap();
+    assert!(rk.stats.steps > 30 * rodas.stats.steps);
+}

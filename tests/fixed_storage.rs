@@ -89,7 +89,7 @@ fn rk45_fixed_is_bit_identical_to_heap_on_the_ev_drives() {
 
             let (model, segments, y0) = support::drive::setup_native(&scenario);
             let cfg = Rk45Config {
-                quadratures: evsim::sim::quadrature_control(rtol),
+                quadratures: evsim::sim::quadrature_control(&evsim::model::Layout::base(), rtol),
                 ..cfg
             };
             let mut heap = Rk45::new(model.clone(), segments[0].t0, &y0, &cfg).unwrap();

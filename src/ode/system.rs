@@ -2,6 +2,8 @@
 
 use nalgebra::DMatrixViewMut;
 
+use super::BandMatrixMut;
+
 /// Why a user callback (right-hand side, Jacobian, roots) could not be evaluated.
 ///
 /// A [`CallbackError::Recoverable`] failure asks the integrator to retry with a smaller step
@@ -48,6 +50,27 @@ pub trait OdeSystem {
         let _ = (t, y, fy, jac);
         Err(CallbackError::Fatal(
             "this problem has no analytic Jacobian".into(),
+        ))
+    }
+
+    /// Whether [`OdeSystem::band_jacobian`] is implemented.
+    fn has_band_jacobian(&self) -> bool {
+        false
+    }
+
+    /// The Jacobian ∂f/∂y at `(t, y)` into a band matrix (zeroed before the call), for
+    /// backends with a band linear solver. The band's widths are the ones the backend was
+    /// configured with; writing outside them panics. `fy` is `f(t, y)`.
+    fn band_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        jac: BandMatrixMut<'_>,
+    ) -> CallbackResult {
+        let _ = (t, y, fy, jac);
+        Err(CallbackError::Fatal(
+            "this problem has no analytic band Jacobian".into(),
         ))
     }
 
@@ -140,7 +163,12 @@ pub trait OdeSystem {
 
     /// ∂g/∂t into `dgdt` (zeroed before the call), the quadratures' counterpart of
     /// [`OdeSystem::time_derivative`].
-    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+    fn quadrature_time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dgdt: &mut [f64],
+    ) -> CallbackResult {
         let _ = (t, y, dgdt);
         Err(CallbackError::Fatal(
             "this problem has no analytic quadrature time derivative".into(),
@@ -204,6 +232,18 @@ impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
     ) -> CallbackResult {
         (**self).jacobian(t, y, fy, jac)
     }
+    fn has_band_jacobian(&self) -> bool {
+        (**self).has_band_jacobian()
+    }
+    fn band_jacobian(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        fy: &[f64],
+        jac: BandMatrixMut<'_>,
+    ) -> CallbackResult {
+        (**self).band_jacobian(t, y, fy, jac)
+    }
     fn has_time_derivative(&self) -> bool {
         (**self).has_time_derivative()
     }
@@ -243,7 +283,12 @@ impl<P: OdeSystem + ?Sized> OdeSystem for &mut P {
     fn has_quadrature_time_derivative(&self) -> bool {
         (**self).has_quadrature_time_derivative()
     }
-    fn quadrature_time_derivative(&mut self, t: f64, y: &[f64], dgdt: &mut [f64]) -> CallbackResult {
+    fn quadrature_time_derivative(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        dgdt: &mut [f64],
+    ) -> CallbackResult {
         (**self).quadrature_time_derivative(t, y, dgdt)
     }
     fn quadrature_jacobian(
@@ -289,7 +334,6 @@ impl Direction {
         self == Direction::Either || self == way
     }
 }
-
 
 /// Where an implicit method gets its Jacobian ∂f/∂y.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]

@@ -25,11 +25,21 @@
 //! - **Rodas** below 1e-10 on a drive that brakes with the battery cut off (`cutoff =
 //!   non-positive` and a negative stick): the car can stop, the wheels enter the band, and
 //!   RK45 is held to |hλ| ≲ 3.3 there (`full-stop`: 34 000 RK45 steps, 10–60× slower).
+//! - **RK45** at every rtol with stick–slip brakes (`brake_friction = "stick-slip"`, on in
+//!   `realistic`): there is no saturation band — a stopped wheel is a stuck mode with p11
+//!   held at 0 — so nothing stiff is left, and RK45 takes fewer steps than Rodas at a
+//!   quarter of its per-step work (no Jacobian, no LU). On `full-stop` with stick–slip
+//!   brakes from rtol 1e-6 to 1e-11: 168–1112 RK45 steps against Rodas' 182–1330, 1.9–2.6×
+//!   faster from 1e-7 on; on `realistic` 1.2–1.6× faster from 1e-4 to 1e-10, at equal error
+//!   taking RK45 one decade tighter (`evsim study`, medians of 7, load average ~10). The
+//!   other elements (road load, Thevenin battery, current limit) leave the band and its
+//!   stiffness as they are: with each alone on `full-stop`'s drive RK45 needs 33 900–35 300
+//!   steps against Rodas' 370–1460, so the rule above holds for them.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::model::Mode;
+use crate::model::{BrakeFriction, Mode};
 use crate::ode::{
     Counted, DriverOptions, HybridSystem, JacobianSource, Observer, QuadratureControl, SolverError,
     Stats, StepControl, Tolerances, driver,
@@ -89,13 +99,14 @@ impl SolverKind {
     }
 
     /// The backend that runs `scenario` at `rtol`: `self`, or for [`SolverKind::Auto`] the
-    /// rule of this module's docs. Scenarios the rule cannot read (an invalid profile)
-    /// get Rodas, the choice that is never far from the fastest.
+    /// rule of this module's docs.
     pub fn resolve(self, scenario: &Scenario, rtol: f64) -> SolverKind {
         match self {
+            SolverKind::Auto if scenario.elements.brake_friction == BrakeFriction::StickSlip => {
+                SolverKind::Rk45
+            }
             SolverKind::Auto => {
-                let band = brakes_act_with_battery_cut_off(scenario).unwrap_or(true);
-                SolverKind::auto_choice(rtol, band)
+                SolverKind::auto_choice(rtol, brakes_act_with_battery_cut_off(scenario))
             }
             kind => kind,
         }
@@ -128,13 +139,12 @@ const AUTO_RK45_BELOW: f64 = 1e-10;
 /// Whether some segment of the drive has the brakes applied with the battery cut off: the
 /// only mode in which nothing opposes the brakes, so the car can stop and the wheels enter
 /// the saturation band (with the battery connected, the motor holds the wheels out of it).
-fn brakes_act_with_battery_cut_off(scenario: &Scenario) -> Result<bool> {
-    let profile = scenario.drive_profile()?;
-    let (_, t_end) = scenario.horizon()?;
-    Ok(profile.segments(t_end).iter().any(|s| {
+fn brakes_act_with_battery_cut_off(scenario: &Scenario) -> bool {
+    let (_, t_end) = scenario.horizon();
+    scenario.drive_profile().segments(t_end).iter().any(|s| {
         let mode = Mode::new(s.sign, scenario.variants.cutoff);
         mode.brakes_applied && !mode.battery_connected
-    }))
+    })
 }
 
 impl std::fmt::Display for SolverKind {

@@ -19,9 +19,9 @@ pub struct Driven {
 }
 
 fn model(scenario: &Scenario) -> EvModel {
-    let profile = scenario.drive_profile().unwrap();
-    let (_, t_end) = scenario.horizon().unwrap();
-    EvModel::with_horizon(scenario.params.clone(), scenario.variants, &profile, t_end).unwrap()
+    let profile = scenario.drive_profile();
+    let (_, t_end) = scenario.horizon();
+    EvModel::with_horizon(scenario.params.clone(), scenario.variants, profile, t_end).unwrap()
 }
 
 /// The system a backend without native quadratures integrates (the model, its quadratures
@@ -35,7 +35,7 @@ pub fn setup(
 ) {
     let model = model(scenario);
     let segments = model.segments().to_vec();
-    let y0 = model.initial_state();
+    let y0 = model.initial_state().try_into().expect("the base layout");
     (Counted::with_quadratures_as_states(model), segments, y0)
 }
 
@@ -50,7 +50,7 @@ pub fn setup_native(
 ) {
     let model = model(scenario);
     let segments = model.segments().to_vec();
-    let y0 = model.initial_state();
+    let y0 = model.initial_state().try_into().expect("the base layout");
     (Counted::new(model), segments, y0)
 }
 
