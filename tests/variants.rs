@@ -120,8 +120,11 @@ const G: f64 = 9.81;
 // Elements off: the case study, bit for bit.
 
 /// With every element off, `simulate --json` gives exactly what it gave before the elements
-/// existed (files written by `evsim simulate --json` at commit 20a9b30, rtol 1e-8): every
-/// digit of the final state, the peaks, the books, the event times and the solver's counters.
+/// existed (files written by `evsim simulate --json`, rtol 1e-8: CVODE's at commit 20a9b30,
+/// RK45's and Rodas' regenerated when their quadratures became native and only distance and
+/// the two charges stayed in the error test — 2–8 fewer steps, v_max within 7e-9 relative,
+/// the step-end peak currents within 4e-4): every digit of the final state, the peaks, the
+/// books, the event times and the solver's counters.
 /// A backend change that alters results on purpose regenerates them with
 /// `evsim simulate --scenario S --solver B --json > tests/data/elements-off/S-B.json`.
 #[test]
@@ -746,7 +749,12 @@ fn saturated_friction_converges_to_stick_slip() {
             diff[1] < 0.02 * delta * delta + 1e-11,
             "δ {delta}: {diff:?}"
         );
-        assert!(diff[2] < 0.02 * delta * delta + 1e-9, "δ {delta}: {diff:?}");
+        // The brake's energy is a quadrature outside the error test (sim::quadrature_control):
+        // it follows the states to about rtol of its size.
+        assert!(
+            diff[2] < 0.02 * delta * delta + 1e-9 + 1e-10 * eb.abs(),
+            "δ {delta}: {diff:?}"
+        );
     }
 }
 
