@@ -46,14 +46,17 @@ fn auto_picks_what_the_measurements_say_on_both_drives() {
 /// non-positive` gives, and only where the stick goes negative.
 #[test]
 fn auto_reads_the_drive_not_the_scenario_name() {
-    let constant = |theta: f64, cutoff: Cutoff| Scenario {
-        name: "custom".into(),
-        profile: StickProfile::new(&[(0.0, 20.0), (5.0, theta), (10.0, theta)]).unwrap(),
-        variants: Variants {
-            cutoff,
-            ..Variants::default()
-        },
-        ..Scenario::seed()
+    let constant = |theta: f64, cutoff: Cutoff| {
+        Scenario::seed()
+            .with(|s| {
+                s.name = "custom".into();
+                s.profile = StickProfile::new(&[(0.0, 20.0), (5.0, theta), (10.0, theta)]).unwrap();
+                s.variants = Variants {
+                    cutoff,
+                    ..Variants::default()
+                };
+            })
+            .unwrap()
     };
     let tight = 1e-12;
     for cutoff in [Cutoff::Zero, Cutoff::NonPositive] {
