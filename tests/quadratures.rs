@@ -435,13 +435,14 @@ fn ev_drives_match_a_tight_reference_with_native_quadratures() {
 /// dissipated — four quadratures out of the error test and the states, summed.
 #[test]
 fn energy_balance_holds_on_every_backend() {
-    let consistent = Scenario {
-        variants: Variants {
-            battery_voltage: BatteryVoltage::Consistent,
-            cutoff: Cutoff::Zero,
-        },
-        ..Scenario::seed()
-    };
+    let consistent = Scenario::seed()
+        .with(|s| {
+            s.variants = Variants {
+                battery_voltage: BatteryVoltage::Consistent,
+                cutoff: Cutoff::Zero,
+            }
+        })
+        .unwrap();
     for scenario in [consistent, Scenario::full_stop()] {
         for solver in SolverKind::available_kinds() {
             for (rtol, bound) in [(1e-6, 1e-5), (1e-10, 1e-8)] {
