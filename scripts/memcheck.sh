@@ -47,9 +47,11 @@ memcheck_build() {
   # The test binaries cargo just built (newest of each name).
   test_bin() { ls -t "$bin"/deps/"$1"-* | grep -v '\.d$' | head -n 1; }
 
-  check "$label/simulate-seed"      0 "$bin/evsim" simulate --scenario seed --csv "$logdir/seed.csv"
-  check "$label/simulate-full-stop" 0 "$bin/evsim" simulate --scenario full-stop --json
-  check "$label/simulate-failure"   1 "$bin/evsim" simulate --max-steps 20 --csv "$logdir/fail.csv"
+  # CVODE named: the default (auto) picks a native backend, and the C resources are the point.
+  check "$label/simulate-seed"      0 "$bin/evsim" simulate --scenario seed --solver cvode --csv "$logdir/seed.csv"
+  check "$label/simulate-full-stop" 0 "$bin/evsim" simulate --scenario full-stop --solver cvode --json
+  check "$label/simulate-failure"   1 "$bin/evsim" simulate --solver cvode --max-steps 20 --csv "$logdir/fail.csv"
+  check "$label/simulate-auto"      0 "$bin/evsim" simulate --scenario full-stop
   check "$label/bad-input"          2 "$bin/evsim" simulate --rtol 2
   # Forward sensitivities of the seed drive to all twelve parameters, with every output.
   check "$label/sensitivity-seed"   0 "$bin/evsim" sensitivity --csv "$logdir/sens.csv" \

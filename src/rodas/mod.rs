@@ -7,9 +7,25 @@
 //! restart therefore costs nothing beyond a first step size: no history to rebuild, no order
 //! to climb back up. Stiff and non-stiff parts are treated alike.
 //!
-//! Storage is generic ([`crate::storage`]): [`Rodas::new_fixed`] keeps every vector and the
-//! n × n matrices in arrays of a const-generic size N (no heap allocation in a step, loops of
-//! known length), [`Rodas::new`] keeps them on the heap for any n. The arithmetic is the same.
+//! Quadratures ([`OdeSystem::num_quadratures`]) are integrated natively, by the method
+//! applied to the whole system `(y, Q)' = (f, g)`. Nothing depends on a quadrature, so the
+//! LU is only n × n and the quadratures' rows of the stage equations are explicit: the
+//! stages keep each `g_i`, and the new quadratures, their error estimate and their dense
+//! output are one weighted sum per step (`tableau::QUADRATURE`, Γᵀ times the increments'
+//! weights), with ∂g/∂y and ∂g/∂t from the problem where it has them, forward differences
+//! otherwise. They enter the error test (and the initial-step heuristic) only as
+//! [`RodasConfig::quadratures`] says. The arithmetic equals the quadratures' integrated as
+//! states but for rounding.
+//!
+//! Per step: f, g and every derivative in one call where the problem fuses them
+//! ([`OdeSystem::rhs_and_jacobian`]; evaluated already when the driver asks for f at the
+//! step's end), the eight stages unrolled (constant coefficients, loops of known length),
+//! and one power for the step-size controller.
+//!
+//! Storage is generic ([`crate::storage`]): [`Rodas::new_fixed`] and [`Rodas::with_storage`]
+//! keep every vector and matrix in arrays of const-generic sizes (no heap allocation in a
+//! step, loops of known length), [`Rodas::new`] keeps them on the heap for any n. The
+//! arithmetic is the same.
 //!
 //! The step-size control follows Hairer's `rodas.f`: the error of the embedded solution in
 //! Hairer's weighted RMS norm, `h_new = h / clamp(err^(1/5) / 0.9, 1/6, 5)` (so
@@ -29,16 +45,24 @@ mod tableau;
 
 pub use tableau::{DENSE_ORDER, EMBEDDED_ORDER, ORDER};
 
-use nalgebra::DMatrixViewMut;
+use std::cell::RefCell;
+
+use nalgebra::{Const, DMatrixViewMut, Dyn};
 
 use crate::ode::{
-    BackendFailure, CallbackError, Integrator, OdeSystem, SolverError, Stats, StepControl,
-    StepOutcome, Tolerances,
+    BackendFailure, CallbackError, Integrator, OdeSystem, QuadratureControl, SolverError, Stats,
+    StepControl, StepOutcome, Tolerances,
 };
-use crate::storage::{Buffer, Fixed, Heap, IndexBuffer, Storage};
-use tableau::{A, C, D, GAMMA, H, NODES, STAGES};
+use crate::storage::{
+    Buffer, Fixed, Heap, IndexBuffer, Storage, error_weights, eval_rhs, non_finite,
+};
+use tableau::{A, C, D, GAMMA, H, NODES, QUADRATURE, STAGES};
 
 const UROUND: f64 = f64::EPSILON;
+
+/// `0.01^(1/5)`: the floor of the error Gustafsson's controller remembers (`rodas.f` floors
+/// it at 1e-2), to the power the controller takes.
+const ERR_FLOOR_POW: f64 = 0.398_107_170_553_497_26;
 
 /// Options for [`Rodas::new`]; `Default` is `rodas.f`'s.
 #[derive(Debug, Clone, PartialEq)]
@@ -56,6 +80,8 @@ pub struct RodasConfig {
     /// Gustafsson's predictive controller on accepted steps (`rodas.f`'s default); without
     /// it the step follows the error of the current step alone.
     pub predictive: bool,
+    /// Error control of the problem's quadratures (off: they never shrink a step).
+    pub quadratures: QuadratureControl,
 }
 
 impl Default for RodasConfig {
@@ -67,13 +93,15 @@ impl Default for RodasConfig {
             fac_min: 0.2,
             fac_max: 6.0,
             predictive: true,
+            quadratures: QuadratureControl::Off,
         }
     }
 }
 
 impl RodasConfig {
-    fn validate(&self, n: usize) -> Result<(), SolverError> {
+    fn validate(&self, n: usize, nq: usize) -> Result<(), SolverError> {
         self.tolerances.validate(n)?;
+        self.quadratures.validate(nq)?;
         self.step.validate()?;
         for (name, v) in [("safety", self.safety), ("fac_min", self.fac_min)] {
             if !(v.is_finite() && v > 0.0 && v < 1.0) {
@@ -92,26 +120,33 @@ impl RodasConfig {
 }
 
 /// The Rodas5P integrator over a problem `P`, with vectors in storage `S`
-/// ([`Heap`] by default; [`Fixed<N>`] through [`Rodas::new_fixed`]).
+/// ([`Heap`] by default; [`Fixed<N>`] through [`Rodas::new_fixed`], any [`Fixed<S, W>`]
+/// through [`Rodas::with_storage`]).
 pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
     problem: P,
     config: RodasConfig,
+    /// States and quadratures.
     n: usize,
+    nq: usize,
     t: f64,
+    /// States then quadratures (then zero padding, in fixed storage).
     y: S::Vector,
-    /// f(t, y) at the current point, valid while `f_fresh`.
+    /// f(t, y) and g(t, y) at the current point, valid while `f_fresh`.
     f: S::Vector,
     f_fresh: bool,
-    /// ∂f/∂t and ∂f/∂y at the start of the step being attempted.
+    /// `jac`, `dfdt` and the active columns are those of the current point.
+    jac_fresh: bool,
+    /// ∂f/∂t and ∂g/∂t, and the state columns of ∂(f, g)/∂y (leading dimension the vector
+    /// width), at the start of the step being attempted.
     dfdt: S::Vector,
-    jac: S::Matrix,
+    jac: S::Jacobian,
     /// The factors of W's block on the active columns (r × r, leading dimension r).
     lu: S::Matrix,
     pivots: S::Pivots,
-    /// Columns of J that are not identically zero at this step (`active[..n_active]`), and
-    /// the rest (`passive[..n - n_active]`): a state no right-hand side depends on (a
-    /// quadrature) has `W[:, q] = e_q / (hγ)`, so its increment follows from the active ones
-    /// without entering the factorisation.
+    /// State columns of J that are not identically zero at this step (`active[..n_active]`),
+    /// and the rest (`passive[..n - n_active]`). A component nothing depends on — a passive
+    /// state, or any quadrature — has `W[:, q] = e_q / (hγ)`, so its increment follows from
+    /// the active ones by one multiply-add each, without entering the factorisation.
     active: S::Pivots,
     passive: S::Pivots,
     n_active: usize,
@@ -122,36 +157,57 @@ pub struct Rodas<P: OdeSystem, S: Storage = Heap> {
     /// Stage increments u_i; those of the last accepted step stay for the dense output
     /// until the next attempt.
     u: [S::Vector; STAGES],
-    /// Stage point, stage right-hand side.
+    /// Stage point (its states; every lane at the last stage), stage f and g.
     stage_y: S::Vector,
     stage_f: S::Vector,
     y_new: S::Vector,
+    /// The error estimate's quadrature lanes (the states' is `u_8`).
+    err: S::Vector,
+    /// `jac` and `dfdt` of the last accepted step's start, for its dense output's
+    /// quadrature lanes (the next point's derivatives replace them before it is read).
+    step_jac: S::Jacobian,
+    step_dfdt: S::Vector,
     /// y at the start of the last accepted step.
     y_old: S::Vector,
+    /// Absolute tolerance per lane; infinite for a quadrature out of the error test.
     atol: S::Vector,
+    /// Components in the error test: the states and the controlled quadratures.
+    n_controlled: usize,
+    quadratures_controlled: bool,
+    /// The dense output's `k_r = Σ_s H_rs u_s` of the last accepted step, computed on the
+    /// first request.
+    dense: RefCell<DenseCache<S::Vector>>,
     t_old: f64,
     /// Size of the last accepted step; 0 while there is none to interpolate on.
     h_old: f64,
     /// Step size to try next; 0 before the first step (then `HINIT` picks it).
     h: f64,
-    /// Gustafsson's memory: the last accepted step and its error.
+    /// Gustafsson's memory: the last accepted step and its error to the power 1/5.
     h_acc: f64,
-    err_acc: f64,
+    err_acc_pow: f64,
     reject: bool,
     tstop: Option<f64>,
     stats: Stats,
 }
 
+#[derive(Debug, Clone)]
+struct DenseCache<V> {
+    k: [V; 3],
+    ready: bool,
+}
+
 impl<P: OdeSystem> Rodas<P, Heap> {
-    /// Create an integrator for `problem` from `(t0, y0)`, any dimension, on the heap.
+    /// Create an integrator for `problem` from `(t0, y0)` (the states, then the
+    /// quadratures), any dimension, on the heap.
     pub fn new(problem: P, t0: f64, y0: &[f64], config: &RodasConfig) -> Result<Self, SolverError> {
         Self::build(problem, t0, y0, config)
     }
 }
 
 impl<P: OdeSystem, const N: usize> Rodas<P, Fixed<N>> {
-    /// Create an integrator for a problem of exactly `N` states from `(t0, y0)`, with every
-    /// vector and matrix in arrays of length N (no heap allocation while stepping).
+    /// Create an integrator for a problem of exactly `N` states and no quadratures from
+    /// `(t0, y0)`, with every vector and matrix in arrays of length N (no heap allocation
+    /// while stepping).
     pub fn new_fixed(
         problem: P,
         t0: f64,
@@ -170,9 +226,25 @@ enum StageFailure {
     Fatal(SolverError),
 }
 
+fn callback(what: &'static str, t: f64) -> impl FnOnce(CallbackError) -> SolverError {
+    move |source| SolverError::Callback { what, t, source }
+}
+
 impl<P: OdeSystem, S: Storage> Rodas<P, S> {
+    /// Create an integrator in storage `S` (for [`Fixed<S, W>`]: exactly S states, and
+    /// states plus quadratures at most W) from `(t0, y0)`, `y0` the states then the
+    /// quadratures.
+    pub fn with_storage(
+        problem: P,
+        t0: f64,
+        y0: &[f64],
+        config: &RodasConfig,
+    ) -> Result<Self, SolverError> {
+        Self::build(problem, t0, y0, config)
+    }
+
     fn build(problem: P, t0: f64, y0: &[f64], config: &RodasConfig) -> Result<Self, SolverError> {
-        let n = problem.dim();
+        let (n, nq) = (problem.dim(), problem.num_quadratures());
         if n == 0 {
             return Err(SolverError::invalid(
                 "dimension",
@@ -180,31 +252,32 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
                 "the problem has no states",
             ));
         }
-        if let Some(fixed) = S::FIXED
-            && fixed != n
+        if let Some((s, w)) = S::FIXED
+            && !S::fits(n, nq)
         {
             return Err(SolverError::invalid(
                 "dimension",
-                n,
-                format!("this integrator holds exactly {fixed} states"),
+                format!("{n} states and {nq} quadratures"),
+                format!("this integrator holds exactly {s} states and {w} values"),
             ));
         }
-        config.validate(n)?;
-        let v = || S::Vector::zeroed(n);
-        let mut atol = v();
-        for (i, a) in atol.as_mut_slice().iter_mut().enumerate() {
-            *a = config.tolerances.atol.get(i);
-        }
+        config.validate(n, nq)?;
+        let width = S::width(n, nq);
+        let v = || S::Vector::zeroed(width);
+        let (atol, n_controlled) =
+            error_weights(&config.tolerances.atol, &config.quadratures, n, nq, width);
         let mut me = Rodas {
             problem,
             config: config.clone(),
             n,
+            nq,
             t: t0,
             y: v(),
             f: v(),
             f_fresh: false,
+            jac_fresh: false,
             dfdt: v(),
-            jac: S::Matrix::zeroed(n * n),
+            jac: S::Jacobian::zeroed(width * n),
             lu: S::Matrix::zeroed(n * n),
             pivots: S::Pivots::zeroed(n),
             active: S::Pivots::zeroed(n),
@@ -216,13 +289,22 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             stage_y: v(),
             stage_f: v(),
             y_new: v(),
+            err: v(),
+            step_jac: S::Jacobian::zeroed(width * n),
+            step_dfdt: v(),
             y_old: v(),
             atol,
+            n_controlled,
+            quadratures_controlled: n_controlled > n,
+            dense: RefCell::new(DenseCache {
+                k: std::array::from_fn(|_| v()),
+                ready: false,
+            }),
             t_old: t0,
             h_old: 0.0,
             h: 0.0,
             h_acc: 0.0,
-            err_acc: 0.0,
+            err_acc_pow: 0.0,
             reject: false,
             tstop: None,
             stats: Stats::default(),
@@ -231,24 +313,48 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         Ok(me)
     }
 
-    /// The dimension, a compile-time constant for [`Fixed<N>`].
+    /// The number of states, a compile-time constant for [`Fixed`].
     #[inline(always)]
     fn dim(&self) -> usize {
-        S::dim(self.n)
+        S::states(self.n)
     }
 
-    /// f(t, y) into `self.f`, counted.
+    /// The vector width, a compile-time constant for [`Fixed`].
+    #[inline(always)]
+    fn width(&self) -> usize {
+        S::width(self.n, self.nq)
+    }
+
+    /// The lanes the error test reads: the states, and every lane where a quadrature is
+    /// controlled (the uncontrolled ones weigh nothing).
+    #[inline(always)]
+    fn error_width(&self) -> usize {
+        if self.quadratures_controlled {
+            self.width()
+        } else {
+            self.dim()
+        }
+    }
+
+    /// States and quadratures.
+    fn total(&self) -> usize {
+        self.n + self.nq
+    }
+
+    /// f(t, y) and g(t, y) into `self.f`, counted.
     fn eval_f(&mut self) -> Result<(), SolverError> {
-        let t = self.t;
+        let (t, n, nq) = (self.t, self.dim(), self.nq);
         self.stats.rhs_evals += 1;
-        self.problem
-            .rhs(t, self.y.as_slice(), self.f.as_mut_slice())
-            .map_err(|source| SolverError::Callback {
-                what: "right-hand side",
-                t,
-                source,
-            })?;
-        if self.f.as_slice().iter().any(|v| !v.is_finite()) {
+        eval_rhs(
+            &mut self.problem,
+            t,
+            self.y.as_slice(),
+            self.f.as_mut_slice(),
+            n,
+            nq,
+        )
+        .map_err(callback("right-hand side", t))?;
+        if non_finite(self.f.as_slice(), n + nq).is_some() {
             return Err(SolverError::NonFinite { t });
         }
         self.f_fresh = true;
@@ -266,15 +372,16 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
     }
 
     /// Hairer's `HINIT` (order 5): an explicit Euler step estimates the second derivative,
-    /// and `h^5 · max(‖f‖, ‖y''‖) = 0.01`. Uses `stage_y` and `stage_f` as scratch.
+    /// and `h^5 · max(‖f‖, ‖y''‖) = 0.01`, in the norm of the error test (the quadratures out
+    /// of it weigh nothing). Uses `stage_y` and `stage_f` as scratch.
     fn initial_step(&mut self) -> Result<f64, SolverError> {
-        let n = self.dim();
+        let (n, nq, ew) = (self.dim(), self.nq, self.error_width());
         let rtol = self.config.tolerances.rtol;
         let h_max = self.h_max();
         let (mut dnf, mut dny) = (0.0, 0.0);
         {
             let (y, f, atol) = (self.y.as_slice(), self.f.as_slice(), self.atol.as_slice());
-            for i in 0..n {
+            for i in 0..ew {
                 let sk = atol[i] + rtol * y[i].abs();
                 dnf += (f[i] / sk).powi(2);
                 dny += (y[i] / sk).powi(2);
@@ -298,13 +405,15 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         }
         let t1 = self.t + h;
         self.stats.rhs_evals += 1;
-        self.problem
-            .rhs(t1, self.stage_y.as_slice(), self.stage_f.as_mut_slice())
-            .map_err(|source| SolverError::Callback {
-                what: "right-hand side",
-                t: t1,
-                source,
-            })?;
+        eval_rhs(
+            &mut self.problem,
+            t1,
+            self.stage_y.as_slice(),
+            self.stage_f.as_mut_slice(),
+            n,
+            nq,
+        )
+        .map_err(callback("right-hand side", t1))?;
         let mut der2: f64 = 0.0;
         {
             let (y, f, f1, atol) = (
@@ -313,7 +422,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
                 self.stage_f.as_slice(),
                 self.atol.as_slice(),
             );
-            for i in 0..n {
+            for i in 0..ew {
                 let sk = atol[i] + rtol * y[i].abs();
                 der2 += ((f1[i] - f[i]) / sk).powi(2);
             }
@@ -323,7 +432,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         let h1 = if der12 <= 1e-15 {
             (h.abs() * 1e-3).max(1e-6)
         } else {
-            (0.01 / der12).powf(1.0 / 5.0)
+            (0.01 / der12).powf(1.0 / (ORDER as f64))
         };
         let h = (100.0 * h.abs()).min(h1).min(h_max);
         if !(h.is_finite() && h > 0.0) {
@@ -332,71 +441,168 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         Ok(h)
     }
 
-    /// ∂f/∂y and ∂f/∂t at the current point (f is fresh).
+    /// ∂(f, g)/∂y and ∂(f, g)/∂t at the current point (f is fresh): analytic where the problem
+    /// has them, forward differences (one evaluation per state column, one in t) for the
+    /// parts it lacks.
     fn differentiate(&mut self) -> Result<(), SolverError> {
-        let n = self.dim();
+        let (n, nq, w) = (self.dim(), self.nq, self.width());
         let t = self.t;
         self.stats.jac_evals += 1;
+        let (has_jac, has_qjac) = (
+            self.problem.has_jacobian(),
+            nq == 0 || self.problem.has_quadrature_jacobian(),
+        );
         let jac = self.jac.as_mut_slice();
         jac.fill(0.0);
-        if self.problem.has_jacobian() {
-            let view = DMatrixViewMut::from_slice(jac, n, n);
+        if has_jac {
+            let view = DMatrixViewMut::from_slice_with_strides_generic(
+                jac,
+                Dyn(n),
+                Dyn(n),
+                Const::<1>,
+                Dyn(w),
+            );
             self.problem
-                .jacobian(t, self.y.as_slice(), self.f.as_slice(), view)
-                .map_err(|source| SolverError::Callback {
-                    what: "Jacobian",
-                    t,
-                    source,
-                })?;
-        } else {
-            // rodas.f's forward differences, column by column.
+                .jacobian(t, &self.y.as_slice()[..n], &self.f.as_slice()[..n], view)
+                .map_err(callback("Jacobian", t))?;
+        }
+        if nq > 0 && has_qjac {
+            let view = DMatrixViewMut::from_slice_with_strides_generic(
+                &mut jac[n..],
+                Dyn(nq),
+                Dyn(n),
+                Const::<1>,
+                Dyn(w),
+            );
+            self.problem
+                .quadrature_jacobian(t, &self.y.as_slice()[..n], view)
+                .map_err(callback("quadrature Jacobian", t))?;
+        }
+        if !(has_jac && has_qjac) {
+            // rodas.f's forward differences, column by column: one evaluation of f and g
+            // where ∂f/∂y is missing, of g alone where only ∂g/∂y is.
+            let rows = if has_jac { n..n + nq } else { 0..n + nq };
             let y = self.y.as_mut_slice();
             for col in 0..n {
                 let saved = y[col];
                 let delta = (UROUND * saved.abs().max(1e-5)).sqrt();
                 y[col] = saved + delta;
                 self.stats.ls_rhs_evals += 1;
-                let r = self.problem.rhs(t, y, self.stage_f.as_mut_slice());
+                let fp = self.stage_f.as_mut_slice();
+                let r = if has_jac {
+                    self.problem.quadrature_rhs(t, &y[..n], &mut fp[n..n + nq])
+                } else {
+                    eval_rhs(&mut self.problem, t, y, fp, n, nq)
+                };
                 y[col] = saved;
-                r.map_err(|source| SolverError::Callback {
-                    what: "right-hand side",
-                    t,
-                    source,
-                })?;
+                r.map_err(callback("right-hand side", t))?;
                 let (fp, f0) = (self.stage_f.as_slice(), self.f.as_slice());
-                for row in 0..n {
-                    jac[col * n + row] = (fp[row] - f0[row]) / delta;
+                for row in rows.clone() {
+                    jac[col * w + row] = (fp[row] - f0[row]) / delta;
                 }
             }
         }
+        let (has_dt, has_qdt) = (
+            self.problem.has_time_derivative(),
+            nq == 0 || self.problem.has_quadrature_time_derivative(),
+        );
         let dfdt = self.dfdt.as_mut_slice();
         dfdt.fill(0.0);
-        if self.problem.has_time_derivative() {
+        if has_dt {
             self.problem
-                .time_derivative(t, self.y.as_slice(), self.f.as_slice(), dfdt)
-                .map_err(|source| SolverError::Callback {
-                    what: "time derivative",
+                .time_derivative(
                     t,
-                    source,
-                })?;
-        } else {
-            let delta = (UROUND * t.abs().max(1e-5)).sqrt();
-            self.stats.ls_rhs_evals += 1;
+                    &self.y.as_slice()[..n],
+                    &self.f.as_slice()[..n],
+                    &mut dfdt[..n],
+                )
+                .map_err(callback("time derivative", t))?;
+        }
+        if nq > 0 && has_qdt {
             self.problem
-                .rhs(t + delta, self.y.as_slice(), self.stage_f.as_mut_slice())
-                .map_err(|source| SolverError::Callback {
-                    what: "right-hand side",
-                    t: t + delta,
-                    source,
-                })?;
+                .quadrature_time_derivative(t, &self.y.as_slice()[..n], &mut dfdt[n..n + nq])
+                .map_err(callback("quadrature time derivative", t))?;
+        }
+        if !(has_dt && has_qdt) {
+            let delta = (UROUND * t.abs().max(1e-5)).sqrt();
+            let rows = match (has_dt, has_qdt) {
+                (true, _) => n..n + nq,
+                (false, true) => 0..n,
+                (false, false) => 0..n + nq,
+            };
+            self.stats.ls_rhs_evals += 1;
+            let (y, fp) = (self.y.as_slice(), self.stage_f.as_mut_slice());
+            if has_dt {
+                self.problem
+                    .quadrature_rhs(t + delta, &y[..n], &mut fp[n..n + nq])
+            } else {
+                eval_rhs(&mut self.problem, t + delta, y, fp, n, nq)
+            }
+            .map_err(callback("right-hand side", t + delta))?;
             let (fp, f0) = (self.stage_f.as_slice(), self.f.as_slice());
-            for i in 0..n {
+            for i in rows {
                 dfdt[i] = (fp[i] - f0[i]) / delta;
             }
         }
-        let bad = |v: &[f64]| v.iter().any(|x| !x.is_finite());
-        if bad(self.jac.as_slice()) || bad(self.dfdt.as_slice()) {
+        self.check_and_classify()
+    }
+
+    /// f, g and every derivative in the problem's one fused evaluation
+    /// ([`OdeSystem::rhs_and_jacobian`]), counted as an evaluation of each.
+    fn eval_f_and_differentiate(&mut self) -> Result<(), SolverError> {
+        let (t, n, nq, w) = (self.t, self.dim(), self.nq, self.width());
+        self.stats.rhs_evals += 1;
+        self.stats.jac_evals += 1;
+        let jac = self.jac.as_mut_slice();
+        jac.fill(0.0);
+        let dfdt = self.dfdt.as_mut_slice();
+        dfdt.fill(0.0);
+        let view = DMatrixViewMut::from_slice_with_strides_generic(
+            jac,
+            Dyn(n + nq),
+            Dyn(n),
+            Const::<1>,
+            Dyn(w),
+        );
+        let (f, g) = self.f.as_mut_slice().split_at_mut(n);
+        self.problem
+            .rhs_and_jacobian(
+                t,
+                &self.y.as_slice()[..n],
+                f,
+                &mut g[..nq],
+                view,
+                &mut dfdt[..n + nq],
+            )
+            .map_err(callback("right-hand side and Jacobian", t))?;
+        if non_finite(self.f.as_slice(), n + nq).is_some() {
             return Err(SolverError::NonFinite { t });
+        }
+        self.f_fresh = true;
+        self.check_and_classify()
+    }
+
+    /// f and the derivatives at the current point, as the step needs them: fused where the
+    /// problem offers it.
+    fn linearize(&mut self) -> Result<(), SolverError> {
+        if self.f_fresh && self.jac_fresh {
+            return Ok(());
+        }
+        if !self.f_fresh && self.problem.has_rhs_and_jacobian() {
+            return self.eval_f_and_differentiate();
+        }
+        if !self.f_fresh {
+            self.eval_f()?;
+        }
+        self.differentiate()
+    }
+
+    /// Reject non-finite derivatives, and sort the state columns into active and passive.
+    fn check_and_classify(&mut self) -> Result<(), SolverError> {
+        let (n, w) = (self.dim(), self.width());
+        let bad = |v: &[f64]| non_finite(v, v.len()).is_some();
+        if bad(self.jac.as_slice()) || bad(self.dfdt.as_slice()) {
+            return Err(SolverError::NonFinite { t: self.t });
         }
         let (jac, active, passive) = (
             self.jac.as_slice(),
@@ -405,7 +611,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         );
         let (mut r, mut q) = (0, 0);
         for col in 0..n {
-            if jac[col * n..(col + 1) * n].iter().any(|v| *v != 0.0) {
+            if jac[col * w..(col + 1) * w].iter().any(|v| *v != 0.0) {
                 active[r] = col;
                 r += 1;
             } else {
@@ -414,43 +620,100 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             }
         }
         self.n_active = r;
+        self.jac_fresh = true;
         Ok(())
     }
 
     /// W = I/(hγ) − J restricted to the active columns (and rows), factored into `lu`.
     fn factor_w(&mut self, h: f64) -> Result<(), lu::Singular> {
-        let n = self.dim();
-        let r = self.n_active;
+        let (n, w) = (self.dim(), self.width());
         self.h_gamma = h * GAMMA;
+        self.stats.ls_setups += 1;
         let diag = 1.0 / self.h_gamma;
-        let (jac, w, active) = (
+        let (jac, lu_, pivots, active) = (
             self.jac.as_slice(),
             self.lu.as_mut_slice(),
-            &self.active.as_slice()[..r],
+            self.pivots.as_mut_slice(),
+            self.active.as_slice(),
         );
-        for (b, &col) in active.iter().enumerate() {
-            for (a, &row) in active.iter().enumerate() {
-                w[b * r + a] = -jac[col * n + row];
+        // Every state active (the usual case): W itself, of compile-time size.
+        if self.n_active == n {
+            for col in 0..n {
+                for row in 0..n {
+                    lu_[col * n + row] = -jac[col * w + row];
+                }
+                lu_[col * n + col] += diag;
             }
-            w[b * r + b] += diag;
+            lu::factor(&mut lu_[..n * n], n, &mut pivots[..n])
+        } else {
+            Self::factor_block(jac, w, &active[..self.n_active], diag, lu_, pivots)
         }
-        self.stats.ls_setups += 1;
-        lu::factor(&mut w[..r * r], r, &mut self.pivots.as_mut_slice()[..r])
     }
 
-    /// Solve W x = b in place: the active block through its LU factors, then each passive
-    /// component from `(1/(hγ)) x_q − Σ_active J_qj x_j = b_q`.
     #[inline(always)]
-    fn solve_w(
-        n: usize,
-        r: usize,
-        h_gamma: f64,
-        (lu_, pivots, active, passive): (&[f64], &[usize], &[usize], &[usize]),
+    fn factor_block(
         jac: &[f64],
+        w: usize,
+        active: &[usize],
+        diag: f64,
+        lu_: &mut [f64],
+        pivots: &mut [usize],
+    ) -> Result<(), lu::Singular> {
+        let r = active.len();
+        for (b, &col) in active.iter().enumerate() {
+            for (a, &row) in active.iter().enumerate() {
+                lu_[b * r + a] = -jac[col * w + row];
+            }
+            lu_[b * r + b] += diag;
+        }
+        lu::factor(&mut lu_[..r * r], r, &mut pivots[..r])
+    }
+
+    /// Solve W x = b in place on the states: the active block through its LU factors, then
+    /// each passive state from `(1/(hγ)) x_q − Σ_active J_qj x_j = b_q`. (The quadratures'
+    /// rows are explicit and summed once per step: [`Rodas::quadrature_formula`].)
+    #[inline(always)]
+    fn solve_w(&mut self, stage: usize) {
+        let (n, w, r) = (self.dim(), self.width(), self.n_active);
+        let b = self.u[stage].as_mut_slice();
+        let (jac, lu_, pivots, active, passive, reduced) = (
+            self.jac.as_slice(),
+            self.lu.as_slice(),
+            self.pivots.as_slice(),
+            self.active.as_slice(),
+            self.passive.as_slice(),
+            self.reduced.as_mut_slice(),
+        );
+        if r == n {
+            // Every state active: the factors are the whole W's, in place.
+            lu::solve(&lu_[..n * n], n, &pivots[..n], &mut b[..n]);
+        } else {
+            Self::solve_block(
+                jac,
+                w,
+                (lu_, pivots),
+                &active[..r],
+                &passive[..n - r],
+                reduced,
+                self.h_gamma,
+                b,
+            );
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn solve_block(
+        jac: &[f64],
+        w: usize,
+        (lu_, pivots): (&[f64], &[usize]),
+        active: &[usize],
+        passive: &[usize],
         reduced: &mut [f64],
+        h_gamma: f64,
         b: &mut [f64],
     ) {
-        let (active, passive) = (&active[..r], &passive[..n - r]);
+        let r = active.len();
         let x = &mut reduced[..r];
         for (xa, &col) in x.iter_mut().zip(active) {
             *xa = b[col];
@@ -459,7 +722,7 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
         for &q in passive {
             let mut acc = b[q];
             for (xa, &col) in x.iter().zip(active) {
-                acc += jac[col * n + q] * xa;
+                acc += jac[col * w + q] * xa;
             }
             b[q] = h_gamma * acc;
         }
@@ -469,112 +732,214 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
     }
 
     /// The eight stages of a step of size `h` into `u`, and the new solution into `y_new`.
+    /// Unrolled stage by stage, so every coefficient is a constant and every loop's length
+    /// is known.
     fn stages(&mut self, h: f64) -> Result<(), StageFailure> {
-        let n = self.dim();
-        let t = self.t;
         let inv_h = 1.0 / h;
-        for s in 0..STAGES {
-            // The right-hand side of stage s, built in `stage_f`.
-            if s > 0 {
-                let ys = self.stage_y.as_mut_slice();
-                ys.copy_from_slice(self.y.as_slice());
-                for (a, uj) in A[s].iter().zip(&self.u).take(s) {
-                    let (a, uj) = (*a, uj.as_slice());
-                    for i in 0..n {
-                        ys[i] += a * uj[i];
-                    }
-                }
-                let ts = t + NODES[s] * h;
-                self.stats.rhs_evals += 1;
-                match self
-                    .problem
-                    .rhs(ts, self.stage_y.as_slice(), self.stage_f.as_mut_slice())
-                {
-                    Ok(()) => {}
-                    Err(e @ CallbackError::Recoverable(_)) => {
-                        return Err(StageFailure::Recoverable(ts, e));
-                    }
-                    Err(source) => {
-                        return Err(StageFailure::Fatal(SolverError::Callback {
-                            what: "right-hand side",
-                            t: ts,
-                            source,
-                        }));
-                    }
-                }
-                if let Some(i) = self.stage_f.as_slice().iter().position(|v| !v.is_finite()) {
-                    let v = self.stage_f.as_slice()[i];
-                    return Err(StageFailure::Recoverable(
-                        ts,
-                        CallbackError::Recoverable(format!(
-                            "non-finite derivative dy[{i}]/dt = {v}"
-                        )),
-                    ));
-                }
-            } else {
-                self.stage_f
-                    .as_mut_slice()
-                    .copy_from_slice(self.f.as_slice());
-            }
-            let (before, rest) = self.u.split_at_mut(s);
-            let us = rest[0].as_mut_slice();
-            let fs = self.stage_f.as_slice();
-            let hd = h * D[s];
-            let dfdt = self.dfdt.as_slice();
-            for i in 0..n {
-                us[i] = fs[i] + hd * dfdt[i];
-            }
-            for (j, uj) in before.iter().enumerate() {
-                let c = C[s][j] * inv_h;
-                let uj = uj.as_slice();
-                for i in 0..n {
-                    us[i] += c * uj[i];
-                }
-            }
-            Self::solve_w(
-                n,
-                self.n_active,
-                self.h_gamma,
-                (
-                    self.lu.as_slice(),
-                    self.pivots.as_slice(),
-                    self.active.as_slice(),
-                    self.passive.as_slice(),
-                ),
-                self.jac.as_slice(),
-                self.reduced.as_mut_slice(),
-                us,
-            );
-        }
+        self.stage::<0>(h, inv_h)?;
+        self.stage::<1>(h, inv_h)?;
+        self.stage::<2>(h, inv_h)?;
+        self.stage::<3>(h, inv_h)?;
+        self.stage::<4>(h, inv_h)?;
+        self.stage::<5>(h, inv_h)?;
+        self.stage::<6>(h, inv_h)?;
+        self.stage::<7>(h, inv_h)?;
         // Stiffly accurate: the last stage point plus the last increment.
+        let (n, w) = (self.dim(), self.width());
         let (ys, yn, last) = (
-            self.stage_y.as_slice(),
-            self.y_new.as_mut_slice(),
+            &self.stage_y.as_slice()[..n],
+            &mut self.y_new.as_mut_slice()[..n],
             self.u[STAGES - 1].as_slice(),
         );
-        for i in 0..n {
-            yn[i] = ys[i] + last[i];
+        for ((yni, yi), li) in yn.iter_mut().zip(ys).zip(last) {
+            *yni = yi + li;
+        }
+        if n < w {
+            // Q_1 = Q_0 + h Σ b_i z_i, and the error estimate where it is tested.
+            let (u, jac, dfdt) = (&self.u, self.jac.as_slice(), self.dfdt.as_slice());
+            let q = &mut self.y_new.as_mut_slice()[n..w];
+            Self::quadrature_formula(u, jac, dfdt, n, w, &QUADRATURE.solution, h, q);
+            for (qi, yi) in q.iter_mut().zip(&self.y.as_slice()[n..w]) {
+                *qi += yi;
+            }
+            if self.quadratures_controlled {
+                let e = &mut self.err.as_mut_slice()[n..w];
+                Self::quadrature_formula(u, jac, dfdt, n, w, &QUADRATURE.error, h, e);
+            }
         }
         Ok(())
     }
 
-    /// Hairer's weighted RMS norm of the error estimate `u_8`.
+    /// `h Σ_i w_i z_i` into `out` (the quadrature lanes), with
+    /// `z_i = g_i + h d_i ∂g/∂t + ∂g/∂y u_i^y`: `g_i` is kept in the quadrature lanes of
+    /// `u_i`, `∂g/∂y` in the Jacobian's rows below the states', `∂g/∂t` in `dfdt`'s.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn quadrature_formula(
+        u: &[S::Vector; STAGES],
+        jac: &[f64],
+        dfdt: &[f64],
+        n: usize,
+        w: usize,
+        weights: &[f64; STAGES],
+        h: f64,
+        out: &mut [f64],
+    ) {
+        let wd: f64 = weights.iter().zip(&D).map(|(wi, di)| wi * di).sum();
+        out.fill(0.0);
+        for (wi, ui) in weights.iter().zip(u) {
+            for (o, g) in out.iter_mut().zip(&ui.as_slice()[n..w]) {
+                *o += wi * g;
+            }
+        }
+        let hwd = h * wd;
+        for (o, gt) in out.iter_mut().zip(&dfdt[n..w]) {
+            *o += hwd * gt;
+        }
+        // ∂g/∂y Σ_i w_i u_i^y, column by column of ∂g/∂y.
+        for col in 0..n {
+            let sc: f64 = weights
+                .iter()
+                .zip(u)
+                .map(|(wi, ui)| wi * ui.as_slice()[col])
+                .sum();
+            for (o, j) in out.iter_mut().zip(&jac[col * w + n..col * w + w]) {
+                *o += j * sc;
+            }
+        }
+        for o in out.iter_mut() {
+            *o *= h;
+        }
+    }
+
+    /// Stage `K`: its right-hand side (f at the step's start for the first), then
+    /// `W u_K = f_K + h d_K ∂f/∂t + Σ_{j<K} (C_Kj / h) u_j`.
+    #[inline(always)]
+    fn stage<const K: usize>(&mut self, h: f64, inv_h: f64) -> Result<(), StageFailure> {
+        let (n, nq, w) = (self.dim(), self.nq, self.width());
+        if K > 0 {
+            // The stage point's states (the quadratures' take no part).
+            let ys = &mut self.stage_y.as_mut_slice()[..n];
+            ys.copy_from_slice(&self.y.as_slice()[..n]);
+            for (a, uj) in A[K].iter().zip(&self.u).take(K) {
+                for (yi, ui) in ys.iter_mut().zip(uj.as_slice()) {
+                    *yi += a * ui;
+                }
+            }
+            let ts = self.t + NODES[K] * h;
+            self.stats.rhs_evals += 1;
+            match eval_rhs(
+                &mut self.problem,
+                ts,
+                self.stage_y.as_slice(),
+                self.stage_f.as_mut_slice(),
+                n,
+                nq,
+            ) {
+                Ok(()) => {}
+                Err(e @ CallbackError::Recoverable(_)) => {
+                    return Err(StageFailure::Recoverable(ts, e));
+                }
+                Err(source) => {
+                    return Err(StageFailure::Fatal(SolverError::Callback {
+                        what: "right-hand side",
+                        t: ts,
+                        source,
+                    }));
+                }
+            }
+            if let Some((i, v)) = non_finite(&self.stage_f.as_slice()[..w], n + nq) {
+                return Err(StageFailure::Recoverable(
+                    ts,
+                    CallbackError::Recoverable(format!("non-finite derivative dy[{i}]/dt = {v}")),
+                ));
+            }
+        }
+        {
+            // Σ_j (C_Kj / h) u_j first, then f_K + h d_K ∂f/∂t: the earlier increments are
+            // known before the stage's right-hand side, so only the last addition waits
+            // for it.
+            let (before, rest) = self.u.split_at_mut(K);
+            let fs = if K == 0 {
+                self.f.as_slice()
+            } else {
+                self.stage_f.as_slice()
+            };
+            // The quadrature lanes of u_K keep g_K for the step's quadrature formulas.
+            let us = rest[0].as_mut_slice();
+            us[n..w].copy_from_slice(&fs[n..w]);
+            let us = &mut us[..n];
+            let hd = h * D[K];
+            if K == 0 {
+                for ((ui, fi), di) in us.iter_mut().zip(fs).zip(self.dfdt.as_slice()) {
+                    *ui = fi + hd * di;
+                }
+            } else {
+                let c0 = C[K][0] * inv_h;
+                for (ui, u0) in us.iter_mut().zip(before[0].as_slice()) {
+                    *ui = c0 * u0;
+                }
+                for (j, uj) in before.iter().enumerate().skip(1) {
+                    let c = C[K][j] * inv_h;
+                    for (ui, uji) in us.iter_mut().zip(uj.as_slice()) {
+                        *ui += c * uji;
+                    }
+                }
+                for ((ui, fi), di) in us.iter_mut().zip(fs).zip(self.dfdt.as_slice()) {
+                    *ui += fi + hd * di;
+                }
+            }
+        }
+        self.solve_w(K);
+        Ok(())
+    }
+
+    /// Hairer's weighted RMS norm of the error estimate `u_8`, over the states and the
+    /// controlled quadratures.
     fn error_norm(&self) -> f64 {
-        let n = self.dim();
+        let (n, w) = (self.dim(), self.width());
         let rtol = self.config.tolerances.rtol;
-        let (y0, y1, e, atol) = (
+        let (y0, y1, atol) = (
             self.y.as_slice(),
             self.y_new.as_slice(),
-            self.u[STAGES - 1].as_slice(),
             self.atol.as_slice(),
         );
-        let mut sum = 0.0;
-        for i in 0..n {
-            let sk = atol[i] + rtol * y0[i].abs().max(y1[i].abs());
-            let r = e[i] / sk;
-            sum += r * r;
+        let weigh = |lanes: std::ops::Range<usize>, e: &[f64]| {
+            let mut sum = 0.0;
+            for i in lanes {
+                let sk = atol[i] + rtol * y0[i].abs().max(y1[i].abs());
+                let r = e[i] / sk;
+                sum += r * r;
+            }
+            sum
+        };
+        let mut sum = weigh(0..n, self.u[STAGES - 1].as_slice());
+        if self.quadratures_controlled {
+            sum += weigh(n..w, self.err.as_slice());
         }
-        (sum / n as f64).sqrt()
+        (sum / self.n_controlled as f64).sqrt()
+    }
+
+    /// The dense output's `k_r = Σ_s H_rs u_s`: lane by lane on the states, through the
+    /// quadrature formulas on the quadratures.
+    fn fill_dense_output(&self, cache: &mut DenseCache<S::Vector>) {
+        let (n, w) = (self.dim(), self.width());
+        let (u, jac, dfdt) = (&self.u, self.step_jac.as_slice(), self.step_dfdt.as_slice());
+        for (r, (k, hr)) in cache.k.iter_mut().zip(&H).enumerate() {
+            let k = k.as_mut_slice();
+            let ks = &mut k[..n];
+            ks.fill(0.0);
+            for (h, us) in hr.iter().zip(u) {
+                for (ki, ui) in ks.iter_mut().zip(us.as_slice()) {
+                    *ki += h * ui;
+                }
+            }
+            if n < w {
+                let kq = &mut k[n..w];
+                Self::quadrature_formula(u, jac, dfdt, n, w, &QUADRATURE.dense[r], self.h_old, kq);
+            }
+        }
+        cache.ready = true;
     }
 
     fn singular_failure(&self, column: usize) -> SolverError {
@@ -611,15 +976,15 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
     }
 
     fn y(&self) -> &[f64] {
-        self.y.as_slice()
+        &self.y.as_slice()[..self.total()]
     }
 
     fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError> {
-        if y0.len() != self.n {
+        if y0.len() != self.total() {
             return Err(SolverError::invalid(
                 "y0",
                 format!("{} values", y0.len()),
-                format!("needs {}", self.n),
+                format!("needs {} (states, then quadratures)", self.total()),
             ));
         }
         if !t0.is_finite() {
@@ -635,11 +1000,13 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         self.t = t0;
         self.t_old = t0;
         self.h_old = 0.0;
-        self.y.as_mut_slice().copy_from_slice(y0);
+        self.dense.get_mut().ready = false;
+        self.y.as_mut_slice()[..y0.len()].copy_from_slice(y0);
         self.f_fresh = false;
+        self.jac_fresh = false;
         self.h = 0.0;
         self.h_acc = 0.0;
-        self.err_acc = 0.0;
+        self.err_acc_pow = 0.0;
         self.reject = false;
         self.tstop = None;
         self.stats = Stats {
@@ -668,9 +1035,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         {
             return Ok(StepOutcome::StopTime);
         }
-        if !self.f_fresh {
-            self.eval_f()?;
-        }
+        self.linearize()?;
         if self.h == 0.0 {
             self.h = match self.config.step.initial_step {
                 Some(h) => h.min(self.h_max()),
@@ -680,7 +1045,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
         }
         // Attempts overwrite the increments the dense output reads.
         self.h_old = 0.0;
-        self.differentiate()?;
+        self.dense.get_mut().ready = false;
         let expo = 1.0 / (EMBEDDED_ORDER as f64 + 1.0);
         let safe = self.config.safety;
         let (fac1, fac2) = (1.0 / self.config.fac_min, 1.0 / self.config.fac_max);
@@ -732,24 +1097,33 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
                 }
             }
             let err = self.error_norm();
-            let mut fac = (err.powf(expo) / safe).clamp(fac2, fac1);
+            // The one power of the step: Gustafsson's (err²/err_acc)^(1/5) is
+            // err_pow² / err_acc^(1/5), the latter kept from the last accepted step.
+            let err_pow = err.powf(expo);
+            let mut fac = (err_pow / safe).clamp(fac2, fac1);
             let mut h_new = h / fac;
             if err <= 1.0 {
                 self.stats.steps += 1;
                 if self.config.predictive {
                     if self.stats.steps > 1 {
-                        let facgus = ((self.h_acc / h) * (err * err / self.err_acc).powf(expo)
+                        let facgus = ((self.h_acc / h) * (err_pow * err_pow / self.err_acc_pow)
                             / safe)
                             .clamp(fac2, fac1);
                         fac = fac.max(facgus);
                         h_new = h / fac;
                     }
                     self.h_acc = h;
-                    self.err_acc = err.max(1e-2);
+                    // max(err, 1e-2)^(1/5), as rodas.f floors the remembered error.
+                    self.err_acc_pow = err_pow.max(ERR_FLOOR_POW);
                 }
                 std::mem::swap(&mut self.y_old, &mut self.y);
                 std::mem::swap(&mut self.y, &mut self.y_new);
+                if self.nq > 0 {
+                    self.step_jac.clone_from(&self.jac);
+                    self.step_dfdt.clone_from(&self.dfdt);
+                }
                 self.f_fresh = false;
+                self.jac_fresh = false;
                 self.t_old = self.t;
                 self.h_old = h;
                 // Land on the stop time exactly, not on t + (ts - t), which can round off it.
@@ -770,7 +1144,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
                 self.h = if last { h_proposed } else { h_new };
                 self.stats.last_step = h;
                 self.stats.current_step = self.h;
-                if self.y.as_slice().iter().any(|v| !v.is_finite()) {
+                if non_finite(self.y.as_slice(), self.n + self.nq).is_some() {
                     return Err(SolverError::NonFinite { t: self.t });
                 }
                 if last {
@@ -807,7 +1181,7 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
             }
             taken += 1;
             if self.step()? == StepOutcome::StopTime {
-                y_out.copy_from_slice(self.y.as_slice());
+                y_out.copy_from_slice(self.y());
                 return Ok((self.t, StepOutcome::StopTime));
             }
         }
@@ -816,16 +1190,16 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
     }
 
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
-        let n = self.dim();
-        if out.len() != self.n {
+        let total = self.total();
+        if out.len() != total {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
         if t == self.t && k == 0 {
-            out.copy_from_slice(self.y.as_slice());
+            out.copy_from_slice(self.y());
             return Ok(());
         }
         if t == self.t && k == 1 && self.f_fresh {
-            out.copy_from_slice(self.f.as_slice());
+            out.copy_from_slice(&self.f.as_slice()[..total]);
             return Ok(());
         }
         let (lo, hi) = (self.t_old, self.t);
@@ -839,37 +1213,49 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
                 "Rodas5P dense output gives k = 0 or 1",
             ));
         }
+        let mut cache = self.dense.borrow_mut();
+        if !cache.ready {
+            self.fill_dense_output(&mut cache);
+        }
         let h = self.h_old;
         let th = (t - self.t_old) / h;
         let th1 = 1.0 - th;
         let (y0, y1) = (self.y_old.as_slice(), self.y.as_slice());
-        for i in 0..n {
-            // k_r = Σ_s H_rs u_s, component i.
-            let mut kr = [0.0; 3];
-            for (s, us) in self.u.iter().enumerate() {
-                let v = us.as_slice()[i];
-                kr[0] += H[0][s] * v;
-                kr[1] += H[1][s] * v;
-                kr[2] += H[2][s] * v;
+        let [k0, k1, k2] = &cache.k;
+        let lanes = out
+            .iter_mut()
+            .zip(k0.as_slice())
+            .zip(k1.as_slice())
+            .zip(k2.as_slice())
+            .zip(y0)
+            .zip(y1);
+        if k == 0 {
+            for (((((o, k0), k1), k2), y0), y1) in lanes {
+                let q = k0 + th * (k1 + th * k2);
+                *o = th1 * y0 + th * (y1 + th1 * q);
             }
-            let q = kr[0] + th * (kr[1] + th * kr[2]);
-            out[i] = if k == 0 {
-                th1 * y0[i] + th * (y1[i] + th1 * q)
-            } else {
-                let dq = kr[1] + 2.0 * th * kr[2];
-                (y1[i] - y0[i] + (1.0 - 2.0 * th) * q + th * th1 * dq) / h
-            };
+        } else {
+            for (((((o, k0), k1), k2), y0), y1) in lanes {
+                let q = k0 + th * (k1 + th * k2);
+                let dq = k1 + 2.0 * th * k2;
+                *o = (y1 - y0 + (1.0 - 2.0 * th) * q + th * th1 * dq) / h;
+            }
         }
         Ok(())
     }
 
     fn derivative(&mut self) -> Result<&[f64], SolverError> {
         // f at the current point is what the next step starts with: evaluating it here
-        // saves the step its own evaluation.
+        // saves the step its own evaluation (and with a fused evaluation, its derivatives).
+        // The derivatives only where a step follows: not at the stop time just reached.
         if !self.f_fresh {
-            self.eval_f()?;
+            if self.tstop.is_some() && self.problem.has_rhs_and_jacobian() {
+                self.linearize()?;
+            } else {
+                self.eval_f()?;
+            }
         }
-        Ok(self.f.as_slice())
+        Ok(&self.f.as_slice()[..self.n])
     }
 
     fn last_step_start(&self) -> f64 {
@@ -878,5 +1264,16 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
 
     fn stats(&self) -> Stats {
         self.stats.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn error_floor_is_a_hundredth_to_the_controllers_power() {
+        let expo = 1.0 / (EMBEDDED_ORDER as f64 + 1.0);
+        assert!((ERR_FLOOR_POW - 0.01f64.powf(expo)).abs() <= f64::EPSILON * ERR_FLOOR_POW);
     }
 }

@@ -4,21 +4,58 @@
 //!
 //! Adding a backend: a variant here (kind, settings, config) and its arm in
 //! [`integrate`]; the driver, the model and the observers stay as they are.
+//!
+//! # The `auto` rule
+//!
+//! [`SolverKind::Auto`], the default, is resolved per scenario and tolerance
+//! ([`SolverKind::resolve`]) to the backend that was fastest, meeting the tolerance, on the
+//! built-in drives (`benches/stiff.rs`, `sim::simulate` end to end; the numbers are in
+//! docs/PERFORMANCE.md):
+//!
+//! - **Rodas** at every rtol ≥ 1e-10, on every drive. It was the fastest of the three on
+//!   both built-in drives from rtol 1e-3 to 1e-10 — level with RK45 on `seed` at 1e-10, 2–4×
+//!   ahead of it from 1e-8 up, 35–90× ahead on `full-stop` — with errors against CVODE at
+//!   1e-12 within 1.5 rtol. CVODE was never the fastest (2–10× behind Rodas).
+//! - **RK45** below rtol 1e-10 on a drive where the brakes never act with the battery cut
+//!   off: there nothing can stop the wheels inside the brake's saturation band, the
+//!   stiffest mode of the model (|λ| ≈ 1e4 s⁻¹), and RK45's cost stays bounded by the
+//!   battery-connected mode at the lowest ratio (|λ| ≈ 370 s⁻¹, about 1500 steps on `seed`);
+//!   Rodas' steps grow like rtol^(-1/5) and cost 2.5× more each, and on `seed` at 1e-11 and
+//!   1e-12 RK45 was 1.6–1.8× faster.
+//! - **Rodas** below 1e-10 on a drive that brakes with the battery cut off (`cutoff =
+//!   non-positive` and a negative stick): the car can stop, the wheels enter the band, and
+//!   RK45 is held to |hλ| ≲ 3.3 there (`full-stop`: 34 000 RK45 steps, 10–60× slower).
+//! - **RK45** at every rtol with stick–slip brakes (`brake_friction = "stick-slip"`, on in
+//!   `realistic`): there is no saturation band — a stopped wheel is a stuck mode with p11
+//!   held at 0 — so nothing stiff is left, and RK45 takes fewer steps than Rodas at a
+//!   quarter of its per-step work (no Jacobian, no LU). On `full-stop` with stick–slip
+//!   brakes from rtol 1e-6 to 1e-11: 168–1112 RK45 steps against Rodas' 182–1330, 1.9–2.6×
+//!   faster from 1e-7 on; on `realistic` 1.2–1.6× faster from 1e-4 to 1e-10, at equal error
+//!   taking RK45 one decade tighter (`evsim study`, medians of 7, load average ~10). The
+//!   other elements (road load, Thevenin battery, current limit) leave the band and its
+//!   stiffness as they are: with each alone on `full-stop`'s drive RK45 needs 33 900–35 300
+//!   steps against Rodas' 370–1460, so the rule above holds for them.
 
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::model::{BrakeFriction, Mode};
 use crate::ode::{
-    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, OdeSystem, QuadratureControl,
-    SolverError, Stats, StepControl, Tolerances, driver,
+    Counted, DriverOptions, HybridSystem, JacobianSource, Observer, QuadratureControl, SolverError,
+    Stats, StepControl, Tolerances, driver,
 };
 use crate::rk45::{Rk45, Rk45Config};
 use crate::rodas::{Rodas, RodasConfig};
+use crate::scenario::Scenario;
 
-/// A backend.
+/// A backend, or [`SolverKind::Auto`]: the fastest one for the scenario and tolerance.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum SolverKind {
+    /// The backend the rule of this module's docs picks for the scenario and tolerance
+    /// ([`SolverKind::resolve`]): Rodas, or RK45 at rtol below 1e-10 where the drive cannot
+    /// enter the brake's saturation band.
+    Auto,
     /// SUNDIALS CVODE: variable-order BDF (or Adams) with Newton and a dense direct linear
     /// solver (feature `sundials`).
     Cvode,
@@ -29,14 +66,14 @@ pub enum SolverKind {
 }
 
 impl SolverKind {
-    /// Every backend, available in this build or not.
+    /// Every backend, available in this build or not ([`SolverKind::Auto`] names none).
     pub const ALL: [SolverKind; 3] = [SolverKind::Cvode, SolverKind::Rk45, SolverKind::Rodas];
 
-    /// Whether this build has the backend.
+    /// Whether this build has the backend (`auto` always resolves to one it has).
     pub fn available(self) -> bool {
         match self {
             SolverKind::Cvode => cfg!(feature = "sundials"),
-            SolverKind::Rk45 | SolverKind::Rodas => true,
+            SolverKind::Auto | SolverKind::Rk45 | SolverKind::Rodas => true,
         }
     }
 
@@ -48,13 +85,9 @@ impl SolverKind {
             .collect()
     }
 
-    /// The default backend of this build.
+    /// The default: [`SolverKind::Auto`].
     pub fn default_kind() -> SolverKind {
-        if SolverKind::Cvode.available() {
-            SolverKind::Cvode
-        } else {
-            SolverKind::Rk45
-        }
+        SolverKind::Auto
     }
 
     /// Another backend of this build than `self`, if there is one (a tolerance study's
@@ -65,14 +98,53 @@ impl SolverKind {
             .find(|&k| k != self)
     }
 
+    /// The backend that runs `scenario` at `rtol`: `self`, or for [`SolverKind::Auto`] the
+    /// rule of this module's docs.
+    pub fn resolve(self, scenario: &Scenario, rtol: f64) -> SolverKind {
+        match self {
+            SolverKind::Auto if scenario.elements.brake_friction == BrakeFriction::StickSlip => {
+                SolverKind::Rk45
+            }
+            SolverKind::Auto => {
+                SolverKind::auto_choice(rtol, brakes_act_with_battery_cut_off(scenario))
+            }
+            kind => kind,
+        }
+    }
+
+    /// The rule: RK45 below rtol 1e-10 where the drive cannot enter the brake's saturation
+    /// band (`may_enter_band` false), Rodas otherwise.
+    pub fn auto_choice(rtol: f64, may_enter_band: bool) -> SolverKind {
+        if rtol < AUTO_RK45_BELOW && !may_enter_band {
+            SolverKind::Rk45
+        } else {
+            SolverKind::Rodas
+        }
+    }
+
     /// The name used on the command line and in reports.
     pub fn name(self) -> &'static str {
         match self {
+            SolverKind::Auto => "auto",
             SolverKind::Cvode => "cvode",
             SolverKind::Rk45 => "rk45",
             SolverKind::Rodas => "rodas",
         }
     }
+}
+
+/// Below this rtol the auto rule picks RK45 on drives that cannot enter the brake band.
+const AUTO_RK45_BELOW: f64 = 1e-10;
+
+/// Whether some segment of the drive has the brakes applied with the battery cut off: the
+/// only mode in which nothing opposes the brakes, so the car can stop and the wheels enter
+/// the saturation band (with the battery connected, the motor holds the wheels out of it).
+fn brakes_act_with_battery_cut_off(scenario: &Scenario) -> bool {
+    let (_, t_end) = scenario.horizon();
+    scenario.drive_profile().segments(t_end).iter().any(|s| {
+        let mode = Mode::new(s.sign, scenario.variants.cutoff);
+        mode.brakes_applied && !mode.battery_connected
+    })
 }
 
 impl std::fmt::Display for SolverKind {
@@ -84,10 +156,10 @@ impl std::fmt::Display for SolverKind {
 impl std::str::FromStr for SolverKind {
     type Err = Error;
     fn from_str(s: &str) -> Result<Self> {
-        SolverKind::ALL
-            .into_iter()
+        std::iter::once(SolverKind::Auto)
+            .chain(SolverKind::ALL)
             .find(|k| k.name() == s)
-            .ok_or_else(|| Error::invalid("solver", s, "must be one of cvode, rk45, rodas"))
+            .ok_or_else(|| Error::invalid("solver", s, "must be one of auto, cvode, rk45, rodas"))
     }
 }
 
@@ -220,6 +292,11 @@ impl BackendConfig {
         };
         step.validate()?;
         match kind {
+            SolverKind::Auto => Err(Error::Unsupported(
+                "solver 'auto' names a backend only for a scenario and tolerance \
+                 (SolverKind::resolve)"
+                    .into(),
+            )),
             SolverKind::Rodas => Ok(BackendConfig::Rodas(RodasConfig {
                 tolerances,
                 step,
@@ -227,6 +304,7 @@ impl BackendConfig {
                 fac_min: rodas.fac_min,
                 fac_max: rodas.fac_max,
                 predictive: rodas.predictive,
+                quadratures: QuadratureControl::Off,
             })),
             SolverKind::Rk45 => {
                 let config = Rk45Config {
@@ -237,6 +315,7 @@ impl BackendConfig {
                     fac_max: rk45.fac_max,
                     beta: rk45.beta,
                     stiffness_check_interval: rk45.stiffness_check_interval,
+                    quadratures: QuadratureControl::Off,
                 };
                 Ok(BackendConfig::Rk45(config))
             }
@@ -268,15 +347,14 @@ impl BackendConfig {
     }
 
     /// The same configuration with `control` as the error control of the system's
-    /// quadratures, on the backends that integrate them natively (CVODE). RK45 and Rodas
-    /// integrate quadratures as states, under their error test, and ignore it.
+    /// quadratures: every backend integrates them natively (CVODES through CVodeQuadInit,
+    /// RK45 and Rodas with the same stages), under this control.
     pub fn with_quadratures(mut self, control: QuadratureControl) -> Self {
         match &mut self {
+            BackendConfig::Rk45(c) => c.quadratures = control,
+            BackendConfig::Rodas(c) => c.quadratures = control,
             #[cfg(feature = "sundials")]
             BackendConfig::Cvode(c) => c.quadratures = control,
-            BackendConfig::Rk45(_) | BackendConfig::Rodas(_) => {
-                let _ = control;
-            }
         }
         self
     }
@@ -305,9 +383,16 @@ pub struct Integration {
     pub error: Option<SolverError>,
 }
 
-/// Integrate `system` over its schedule from `y0` on the configured backend, with
-/// `observers` watching. A backend that cannot even start is an `Err`; a failure on the
-/// way comes back inside the [`Integration`], with the counters and the point reached.
+/// Integrate `system` over its schedule from `y0` (the states, then the quadratures) on the
+/// configured backend, with `observers` watching. A backend that cannot even start is an
+/// `Err`; a failure on the way comes back inside the [`Integration`], with the counters and
+/// the point reached.
+///
+/// RK45 and Rodas integrate the system's quadratures natively (their error control as the
+/// configuration says), on fixed-size storage where [`crate::storage::fixed_size_for`] has a
+/// size for the system, on the heap otherwise. CVODE has no native quadratures yet: it
+/// integrates them as states ([`Counted::with_quadratures_as_states`]), under its error
+/// test like the states.
 pub fn integrate<S: HybridSystem>(
     config: &BackendConfig,
     system: S,
@@ -319,27 +404,28 @@ pub fn integrate<S: HybridSystem>(
         .schedule()
         .first()
         .ok_or_else(|| SolverError::invalid("schedule", "(empty)", "needs a start and an end"))?;
-    let total = system.total_dim();
-    if y0.len() != total {
+    let (n, nq) = (system.dim(), system.num_quadratures());
+    if y0.len() != n + nq {
         return Err(SolverError::invalid(
             "y0",
             format!("{} values", y0.len()),
-            format!("needs {total} (the states, then the quadratures)"),
+            format!("needs {} (states, then quadratures)", n + nq),
         ));
     }
     match config {
-        // RK45 and Rodas have no native quadratures yet: they integrate them as states.
         BackendConfig::Rk45(c) => {
-            let system = Counted::with_quadratures_as_states(system);
-            let n = system.dim();
-            with_fixed_size!(n, y0, |y| Rk45::new_fixed(system, t0, y, c),
-                Rk45::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers)))
+            let system = Counted::new(system);
+            on_storage!(n, nq, Store => {
+                let integ = Rk45::<_, Store>::with_storage(system, t0, y0, c)?;
+                Ok(run_on(integ, options, observers))
+            })
         }
         BackendConfig::Rodas(c) => {
-            let system = Counted::with_quadratures_as_states(system);
-            let n = system.dim();
-            with_fixed_size!(n, y0, |y| Rodas::new_fixed(system, t0, y, c),
-                Rodas::new(system, t0, y0, c), integ => Ok(run_on(integ, options, observers)))
+            let system = Counted::new(system);
+            on_storage!(n, nq, Store => {
+                let integ = Rodas::<_, Store>::with_storage(system, t0, y0, c)?;
+                Ok(run_on(integ, options, observers))
+            })
         }
         // CVODES integrates the quadratures natively (CVodeQuadInit), outside its Newton
         // system, under the error control the configuration names.
@@ -351,30 +437,31 @@ pub fn integrate<S: HybridSystem>(
     }
 }
 
-/// Build a native integrator on fixed-size storage when the system is small (its arrays'
-/// length a constant the compiler unrolls for), on the heap otherwise, and run `$body` with
-/// it bound to `$integ`.
-macro_rules! with_fixed_size {
-    ($n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr) => {
-        with_fixed_size!(@sizes $n, $y0, |$y| $fixed, $heap, $integ => $body;
-            1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16)
+/// Run `$body` with `$store` the storage a native integrator of `$n` states and `$nq`
+/// quadratures uses: the fixed-size one [`crate::storage::fixed_size_for`] names (arrays
+/// whose lengths are constants the compiler unrolls for), else [`Heap`].
+macro_rules! on_storage {
+    ($n:expr, $nq:expr, $store:ident => $body:expr) => {
+        on_storage!(@sizes $n, $nq, $store => $body;
+            (1, 1) (2, 2) (3, 3) (4, 4) (5, 5) (6, 6) (7, 7) (8, 8) (9, 9) (10, 10) (11, 11)
+            (12, 12)
+            (1, 5) (1, 9) (1, 13) (2, 6) (2, 10) (2, 14) (3, 7) (3, 11) (3, 15) (4, 8) (4, 12)
+            (4, 16))
     };
-    (@sizes $n:expr, $y0:expr, |$y:ident| $fixed:expr, $heap:expr, $integ:ident => $body:expr;
-        $($size:literal)*) => {
-        match $n {
-            $($size => {
-                let $y: &[f64; $size] = $y0.try_into().expect("length checked above");
-                let $integ = $fixed?;
+    (@sizes $n:expr, $nq:expr, $store:ident => $body:expr; $(($s:literal, $w:literal))*) => {
+        match crate::storage::fixed_size_for($n, $nq) {
+            $(Some(($s, $w)) => {
+                type $store = crate::storage::Fixed<$s, $w>;
                 $body
             })*
             _ => {
-                let $integ = $heap?;
+                type $store = crate::storage::Heap;
                 $body
             }
         }
     };
 }
-use with_fixed_size;
+use on_storage;
 
 fn run_on<I, S>(
     mut integ: I,
