@@ -19,6 +19,60 @@ use crate::ode::JacobianSource;
 use crate::scenario::Scenario;
 use crate::sim::{CvodeSettings, SimOptions, Simulation, SolverKind, simulate};
 
+/// The most timed runs of one study point.
+pub const MAX_RUNS: u32 = 1000;
+
+/// The timed runs of one point.
+#[derive(Debug, Clone)]
+pub struct Repeated<T> {
+    /// Wall time of each run, s, in the order run.
+    pub seconds: Vec<f64>,
+    /// The last run's result.
+    pub last: T,
+}
+
+impl<T> Repeated<T> {
+    /// The median wall time, s (the upper median of an even count).
+    pub fn median(&self) -> f64 {
+        let mut t = self.seconds.clone();
+        t.sort_by(f64::total_cmp);
+        t[t.len() / 2]
+    }
+
+    /// The wall time of all runs, s.
+    pub fn total(&self) -> f64 {
+        self.seconds.iter().sum()
+    }
+}
+
+/// Run `f` at least `min_runs` times and until the runs took `min_time` seconds in all, at
+/// most `max_runs` times (`min_runs` is raised to 1 and `max_runs` to `min_runs`); a failed
+/// run (`Err`) ends the repeats, since a failure's time is not the point's cost.
+pub fn repeat_until<T, E>(
+    min_runs: u32,
+    min_time: f64,
+    max_runs: u32,
+    mut f: impl FnMut() -> std::result::Result<T, E>,
+) -> Repeated<std::result::Result<T, E>> {
+    let min_runs = min_runs.max(1);
+    let max_runs = max_runs.max(min_runs);
+    let mut seconds = Vec::new();
+    loop {
+        let start = Instant::now();
+        let result = f();
+        seconds.push(start.elapsed().as_secs_f64());
+        let runs = seconds.len() as u32;
+        let total: f64 = seconds.iter().sum();
+        let enough = runs >= min_runs && total >= min_time;
+        if result.is_err() || enough || runs >= max_runs {
+            return Repeated {
+                seconds,
+                last: result,
+            };
+        }
+    }
+}
+
 /// Options of a study.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StudyOptions {
@@ -30,8 +84,11 @@ pub struct StudyOptions {
     pub rtol_to: f64,
     /// Tolerances per decade.
     pub per_decade: u32,
-    /// Timed repetitions per point (the median is reported).
+    /// Fewest timed runs per point (the median time is reported).
     pub repeats: u32,
+    /// Each point is run again until its runs took this long in all, s (and at most
+    /// [`MAX_RUNS`] times): sub-millisecond runs get enough repeats for a stable median.
+    pub min_time: f64,
     /// Backend of the reference run (`None`: the other backend, or the only one).
     pub reference_solver: Option<SolverKind>,
     /// Tolerance of the reference run.
@@ -51,7 +108,8 @@ impl Default for StudyOptions {
             rtol_from: 1e-3,
             rtol_to: 1e-10,
             per_decade: 1,
-            repeats: 3,
+            repeats: 1,
+            min_time: 0.2,
             reference_solver: None,
             reference_rtol: 1e-13,
             jacobian: JacobianSource::Analytic,
@@ -104,7 +162,14 @@ impl StudyOptions {
                 "must lie in 1..=20",
             ));
         }
-        if self.repeats == 0 || self.repeats > 1000 {
+        if !(self.min_time.is_finite() && (0.0..=3600.0).contains(&self.min_time)) {
+            return Err(Error::invalid(
+                "min-time",
+                self.min_time,
+                "must lie in [0, 3600] s",
+            ));
+        }
+        if self.repeats == 0 || self.repeats > MAX_RUNS {
             return Err(Error::invalid(
                 "repeats",
                 self.repeats,
@@ -167,8 +232,10 @@ pub struct StudyPoint {
     pub rhs_evals: u64,
     /// Jacobian evaluations.
     pub jac_evals: u64,
-    /// Median wall time over the repeats, s.
+    /// Median wall time over the runs, s.
     pub median_seconds: f64,
+    /// Timed runs of the point ([`StudyOptions::min_time`]).
+    pub runs: u32,
     /// Why the run failed, if it did (its other fields are then NaN or zero).
     pub failure: Option<String>,
 }
@@ -215,7 +282,7 @@ pub fn errors_against(run: &Simulation, reference: &Simulation) -> Result<[f64; 
     Ok(out)
 }
 
-/// Run a study; `progress(done, total)` is called after each run.
+/// Run a study; `progress(done, total)` is called after each point.
 pub fn run_study(
     scenario: &Scenario,
     options: &StudyOptions,
@@ -242,7 +309,7 @@ pub fn run_study(
     )
     .map_err(|e| e.error)?;
     let tolerances = options.tolerances();
-    let total = (options.solvers.len() * tolerances.len()) as u64 * u64::from(options.repeats);
+    let total = (options.solvers.len() * tolerances.len()) as u64;
     let mut done = 0;
     let mut points = Vec::new();
     for &solver in &options.solvers {
@@ -252,19 +319,14 @@ pub fn run_study(
                 rtol,
                 ..base.clone()
             };
-            let mut times = Vec::with_capacity(options.repeats as usize);
-            let mut outcome = None;
-            for _ in 0..options.repeats {
-                let start = Instant::now();
-                let result = simulate(scenario, &sim_options);
-                times.push(start.elapsed().as_secs_f64());
-                done += 1;
-                progress(done, total);
-                outcome = Some(result);
-            }
-            times.sort_by(f64::total_cmp);
-            let median = times[times.len() / 2];
-            let point = match outcome.expect("repeats >= 1") {
+            let repeated = repeat_until(options.repeats, options.min_time, MAX_RUNS, || {
+                simulate(scenario, &sim_options)
+            });
+            let median = repeated.median();
+            let runs = repeated.seconds.len() as u32;
+            done += 1;
+            progress(done, total);
+            let point = match repeated.last {
                 Ok(run) => {
                     let e = errors_against(&run, &reference)?;
                     StudyPoint {
@@ -278,6 +340,7 @@ pub fn run_study(
                         rhs_evals: run.stats.rhs_evals,
                         jac_evals: run.stats.jac_evals,
                         median_seconds: median,
+                        runs,
                         failure: None,
                     }
                 }
@@ -292,6 +355,7 @@ pub fn run_study(
                     rhs_evals: 0,
                     jac_evals: 0,
                     median_seconds: median,
+                    runs,
                     failure: Some(err.to_string()),
                 },
             };
@@ -323,7 +387,7 @@ impl Study {
         );
         let _ = writeln!(
             s,
-            "{:<7} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>9} {:>6} {:>12}",
+            "{:<7} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>9} {:>6} {:>12} {:>5}",
             "solver",
             "rtol",
             "error",
@@ -333,7 +397,8 @@ impl Study {
             "steps",
             "rhs",
             "jac",
-            "median [ms]"
+            "median [ms]",
+            "runs"
         );
         for p in &self.points {
             if let Some(f) = &p.failure {
@@ -347,7 +412,7 @@ impl Study {
             }
             let _ = writeln!(
                 s,
-                "{:<7} {:>8.1e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8} {:>9} {:>6} {:>12.3}",
+                "{:<7} {:>8.1e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8} {:>9} {:>6} {:>12.3} {:>5}",
                 p.solver.to_string(),
                 p.rtol,
                 p.error,
@@ -357,13 +422,14 @@ impl Study {
                 p.steps,
                 p.rhs_evals,
                 p.jac_evals,
-                p.median_seconds * 1e3
+                p.median_seconds * 1e3,
+                p.runs
             );
         }
         s
     }
 
-    /// Work-precision lines: `(median seconds, error)` per solver.
+    /// Work-precision lines: `(median seconds, error)` per solver, failed points by their time.
     #[cfg(feature = "plots")]
     pub fn series(&self) -> Vec<crate::plot::Series> {
         let mut solvers: Vec<SolverKind> = Vec::new();
@@ -375,13 +441,18 @@ impl Study {
         solvers
             .into_iter()
             .map(|solver| {
-                let pts = self
-                    .points
-                    .iter()
-                    .filter(|p| p.solver == solver && p.failure.is_none())
-                    .map(|p| (p.median_seconds, p.error))
-                    .collect();
-                (solver.to_string(), pts)
+                let of_solver = || self.points.iter().filter(move |p| p.solver == solver);
+                crate::plot::Series {
+                    label: solver.to_string(),
+                    points: of_solver()
+                        .filter(|p| p.failure.is_none())
+                        .map(|p| (p.median_seconds, p.error))
+                        .collect(),
+                    failed: of_solver()
+                        .filter(|p| p.failure.is_some())
+                        .map(|p| p.median_seconds)
+                        .collect(),
+                }
             })
             .collect()
     }
@@ -401,6 +472,7 @@ impl Study {
             "jac_evals",
             "median_seconds",
             "failure",
+            "runs",
         ])?;
         for p in &self.points {
             w.write_record([
@@ -415,6 +487,7 @@ impl Study {
                 p.jac_evals.to_string(),
                 format!("{}", p.median_seconds),
                 p.failure.clone().unwrap_or_default(),
+                p.runs.to_string(),
             ])?;
         }
         w.flush()?;
@@ -447,6 +520,27 @@ pub struct DeltaPoint {
     pub seconds: f64,
     /// Why it failed, if it did.
     pub failure: Option<String>,
+}
+
+/// The RHS evaluations of `solver`'s runs against δ, labelled `label`; failed runs by their δ.
+#[cfg(feature = "plots")]
+pub fn delta_series(
+    label: impl Into<String>,
+    solver: SolverKind,
+    points: &[DeltaPoint],
+) -> crate::plot::Series {
+    let of_solver = || points.iter().filter(move |p| p.solver == solver);
+    crate::plot::Series {
+        label: label.into(),
+        points: of_solver()
+            .filter(|p| p.failure.is_none())
+            .map(|p| (p.delta, p.rhs_evals as f64))
+            .collect(),
+        failed: of_solver()
+            .filter(|p| p.failure.is_some())
+            .map(|p| p.delta)
+            .collect(),
+    }
 }
 
 /// Run a scenario for each saturation width δ and each solver.
@@ -564,4 +658,59 @@ pub fn delta_table(scenario: &str, rtol: f64, points: &[DeltaPoint]) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Some work whose time is not known in advance.
+    fn work(n: u64) -> std::result::Result<u64, ()> {
+        Ok((0..n).fold(0u64, |a, b| a.wrapping_mul(31).wrapping_add(b)))
+    }
+
+    #[test]
+    fn repeats_until_the_minimum_time_by_its_own_clock() {
+        for (min_runs, min_time) in [(1, 0.0), (1, 0.01), (5, 0.0), (3, 0.005)] {
+            let r = repeat_until(min_runs, min_time, MAX_RUNS, || {
+                work(std::hint::black_box(20_000))
+            });
+            let runs = r.seconds.len() as u32;
+            assert!(runs >= min_runs && runs <= MAX_RUNS);
+            // Either the time was reached or the count ran out.
+            assert!(r.total() >= min_time || runs == MAX_RUNS);
+            // And it stopped at the first run that reached both.
+            let before: f64 = r.seconds[..r.seconds.len() - 1].iter().sum();
+            assert!(
+                runs == min_runs || before < min_time,
+                "{runs} runs, {before} s before the last"
+            );
+            assert!(r.last.is_ok());
+        }
+        // Zero minimum time: exactly the minimum count.
+        assert_eq!(repeat_until(4, 0.0, MAX_RUNS, || work(10)).seconds.len(), 4);
+        // The cap holds whatever the time asked for.
+        assert_eq!(repeat_until(1, 1e9, 7, || work(10)).seconds.len(), 7);
+    }
+
+    #[test]
+    fn a_failed_run_ends_the_repeats() {
+        let mut calls = 0;
+        let r = repeat_until(5, 1.0, MAX_RUNS, || {
+            calls += 1;
+            if calls == 2 { Err("failed") } else { Ok(calls) }
+        });
+        assert_eq!(r.seconds.len(), 2);
+        assert_eq!(r.last, Err("failed"));
+    }
+
+    #[test]
+    fn the_median_is_the_middle_time() {
+        let r = Repeated {
+            seconds: vec![3.0, 1.0, 2.0, 10.0],
+            last: (),
+        };
+        assert_eq!(r.median(), 3.0);
+        assert_eq!(r.total(), 16.0);
+    }
 }

@@ -229,9 +229,13 @@ pub struct SimulateArgs {
     /// Write the trajectory (one row per sample, every output, units in the header).
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
-    /// Draw the case study's figures into one SVG file.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Draw the case study's figures into one SVG or PNG file (by its extension).
+    #[arg(long, value_name = "FILE.svg|png")]
     pub plot: Option<PathBuf>,
+    /// Outputs to plot, one panel each, comma-separated (CSV column names; default: the
+    /// case study's nine).
+    #[arg(long, value_delimiter = ',', value_name = "A,B,..")]
+    pub plot_vars: Option<Vec<String>>,
     /// Print one JSON object instead of the summary.
     #[arg(long)]
     pub json: bool,
@@ -253,9 +257,12 @@ pub struct StudyArgs {
     /// Tolerances per decade.
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=20), value_name = "K")]
     pub per_decade: u32,
-    /// Timed runs per point; the median time is reported.
-    #[arg(long, default_value_t = 3, value_parser = clap::value_parser!(u32).range(1..=1000), value_name = "N")]
+    /// Fewest timed runs per point; the median time is reported.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000), value_name = "N")]
     pub repeats: u32,
+    /// Repeat each point until its runs took this long in all, s (at most 1000 runs).
+    #[arg(long, allow_hyphen_values = true, value_parser = min_time, default_value_t = 0.2, value_name = "S")]
+    pub min_time: f64,
     /// Backend of the reference run (default: the other one).
     #[arg(long, value_enum)]
     pub reference_solver: Option<Solver>,
@@ -275,8 +282,8 @@ pub struct StudyArgs {
     /// Write the points as CSV.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
-    /// Draw the work-precision diagram (error against time, log-log) as SVG.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Draw the work-precision diagram (error against time, log-log) as SVG or PNG.
+    #[arg(long, value_name = "FILE.svg|png")]
     pub plot: Option<PathBuf>,
     /// Print the study as JSON instead of the table.
     #[arg(long)]
@@ -308,9 +315,13 @@ pub struct CompareArgs {
     pub scenarios: Vec<String>,
     #[command(flatten)]
     pub solver: SolverArgs,
-    /// Draw all runs overlaid into one SVG figure.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Draw all runs overlaid into one SVG or PNG figure (by its extension).
+    #[arg(long, value_name = "FILE.svg|png")]
     pub plot: Option<PathBuf>,
+    /// Outputs to plot, one panel each, comma-separated (CSV column names; default: the
+    /// case study's nine).
+    #[arg(long, value_delimiter = ',', value_name = "A,B,..")]
+    pub plot_vars: Option<Vec<String>>,
     /// Print the comparison as JSON.
     #[arg(long)]
     pub json: bool,
@@ -329,12 +340,21 @@ pub struct DeltaStudyArgs {
     /// Relative tolerance.
     #[arg(long, allow_hyphen_values = true, value_parser = unit_interval, default_value_t = 1e-8, value_name = "R")]
     pub rtol: f64,
-    /// Draw solver cost against δ (log-log) as SVG.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Draw solver cost against δ (log-log) as SVG or PNG.
+    #[arg(long, value_name = "FILE.svg|png")]
     pub plot: Option<PathBuf>,
     /// Print as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+fn min_time(s: &str) -> Result<f64, String> {
+    let v = number(s)?;
+    if (0.0..=3600.0).contains(&v) {
+        Ok(v)
+    } else {
+        Err(format!("{v} is not in [0, 3600] s"))
+    }
 }
 
 fn number(s: &str) -> Result<f64, String> {

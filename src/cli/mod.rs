@@ -197,6 +197,40 @@ fn run_keeping_partial(
     }
 }
 
+/// The figure format of `--plot`, refused (exit 2) unless `.svg` or `.png`.
+fn plot_format(path: Option<&Path>) -> Result<Option<evsim::plot::Format>, Failure> {
+    path.map(|p| {
+        evsim::plot::Format::from_path(p).map_err(|_| {
+            Failure::input(format!(
+                "--plot {}: the file must end in .svg or .png",
+                p.display()
+            ))
+        })
+    })
+    .transpose()
+}
+
+/// The panels of `--plot-vars` (default: the case study's nine).
+fn plot_panels(names: Option<&[String]>) -> Result<Vec<evsim::plot::Panel>, Failure> {
+    match names {
+        None => Ok(evsim::plot::default_panels()),
+        Some(names) => evsim::plot::panels(names).map_err(Failure::from),
+    }
+}
+
+/// A scenario for a title: its name, and every key the flags changed from the file or
+/// built-in it was loaded from.
+fn scenario_title(name_or_path: &str, scenario: &Scenario) -> String {
+    let changes = Scenario::load(name_or_path)
+        .map(|base| evsim::scenario_keys::changed_keys(&base, scenario))
+        .unwrap_or_default();
+    if changes.is_empty() {
+        format!("'{}'", scenario.name)
+    } else {
+        format!("'{}' with {}", scenario.name, changes.join(", "))
+    }
+}
+
 /// A failure of evsim's own output (plot, JSON): exit code 1.
 fn internal(e: impl std::fmt::Display) -> Failure {
     Failure {
@@ -214,6 +248,8 @@ fn json(value: &impl serde::Serialize) -> Result<String, Failure> {
 fn simulate_cmd(a: SimulateArgs) -> CliResult {
     let scenario = load_scenario(&a.scenario)?;
     let options = sim_options(&a.solver)?;
+    let format = plot_format(a.plot.as_deref())?;
+    let panels = plot_panels(a.plot_vars.as_deref())?;
     let outputs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &[&a.scenario.scenario],
@@ -236,12 +272,18 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
     if let Some(out) = &outputs[1] {
         let dest = destination(out)?;
         let title = format!(
-            "evsim: scenario '{}', {} at rtol {:e}",
-            scenario.name, sim.solver, sim.rtol
+            "evsim: scenario {}\n{}",
+            scenario_title(&a.scenario.scenario, &scenario),
+            evsim::plot::solver_description(&options)
         );
-        let svg = evsim::plot::time_histories_svg(&title, &[(scenario.name.as_str(), &sim)])
-            .map_err(internal)?;
-        dest.write_str(&svg)?;
+        let bytes = evsim::plot::render_time_histories(
+            format.unwrap_or(evsim::plot::Format::Svg),
+            &title,
+            &[(scenario.name.as_str(), &sim)],
+            &panels,
+        )
+        .map_err(internal)?;
+        dest.write_bytes(&bytes)?;
         saved.push(dest.shown().to_path_buf());
     }
     if a.json {
@@ -321,6 +363,7 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         rtol_to: a.rtol_to,
         per_decade: a.per_decade,
         repeats: a.repeats,
+        min_time: a.min_time,
         reference_solver: a.reference_solver.map(Into::into),
         reference_rtol: a.reference_rtol,
         jacobian: a.jacobian.into(),
@@ -342,17 +385,19 @@ fn study_cmd(a: StudyArgs) -> CliResult {
             Short(options.output_step)
         )
     })?;
+    let format = plot_format(a.plot.as_deref())?;
     let outputs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &[&a.scenario.scenario],
     )?;
-    let total =
-        (options.solvers.len() * options.tolerances().len()) as u64 * u64::from(options.repeats);
+    let total = (options.solvers.len() * options.tolerances().len()) as u64;
     let bar = if std::io::stderr().is_terminal() {
         let bar = indicatif::ProgressBar::new(total);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} runs, {elapsed}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:40}] {pos}/{len} points, {elapsed}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         bar.set_message("study");
         Some(bar)
@@ -372,18 +417,31 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         out.write(|w| study.write_csv(w).map_err(std::io::Error::other))?;
     }
     if let Some(out) = &outputs[1] {
+        let jacobian = if options.jacobian == evsim::sim::JacobianSource::DifferenceQuotient {
+            ", difference-quotient Jacobian"
+        } else {
+            ""
+        };
+        let grid = if options.output_step == StudyOptions::default().output_step {
+            String::new()
+        } else {
+            format!(", output step {} s", Short(options.output_step))
+        };
         let title = format!(
-            "work-precision on '{}' (reference: {} at rtol {:e})",
-            study.scenario, study.reference_solver, study.reference_rtol
+            "work-precision on {}\nreference: {} at rtol {:e}{jacobian}{grid}",
+            scenario_title(&a.scenario.scenario, &scenario),
+            study.reference_solver,
+            study.reference_rtol
         );
-        let svg = evsim::plot::log_log_svg(
+        let bytes = evsim::plot::render_log_log(
+            format.unwrap_or(evsim::plot::Format::Svg),
             &title,
             "median wall time [s]",
             "error (max relative, charge/speed/distance)",
             &study.series(),
         )
         .map_err(internal)?;
-        out.write_str(&svg)?;
+        out.write_bytes(&bytes)?;
     }
     if a.json {
         emit(&json(&study)?)?;
@@ -424,6 +482,8 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
         )
     })?;
     let names: Vec<&str> = a.scenarios.iter().map(String::as_str).collect();
+    let format = plot_format(a.plot.as_deref())?;
+    let panels = plot_panels(a.plot_vars.as_deref())?;
     let outputs = prepare_outputs(&[("--plot", a.plot.as_deref())], &names)?;
     let mut runs = Vec::new();
     for s in &scenarios {
@@ -444,13 +504,18 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
             .map(|s| evsim::scenario::sanitize(s))
             .collect();
         let title = format!(
-            "evsim: {} compared, {} at rtol {:e}",
+            "evsim: {} compared\n{}",
             shown.join(" vs "),
-            options.solver,
-            options.rtol
+            evsim::plot::solver_description(&options)
         );
-        let svg = evsim::plot::time_histories_svg(&title, &labelled).map_err(internal)?;
-        out.write_str(&svg)?;
+        let bytes = evsim::plot::render_time_histories(
+            format.unwrap_or(evsim::plot::Format::Svg),
+            &title,
+            &labelled,
+            &panels,
+        )
+        .map_err(internal)?;
+        out.write_bytes(&bytes)?;
     }
     let summaries: Vec<Summary> = runs.iter().map(|r| Summary::new(r, None)).collect();
     if a.json {
@@ -516,6 +581,7 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
     for &d in &a.deltas {
         scenario.with(|s| s.params.delta = d)?;
     }
+    let format = plot_format(a.plot.as_deref())?;
     let outputs = prepare_outputs(&[("--plot", a.plot.as_deref())], &[&a.scenario.scenario])?;
     let solvers: Vec<SolverKind> = a.solvers.iter().map(|&s| s.into()).collect();
     let points = study::delta_study(&scenario, &a.deltas, &solvers, a.rtol)?;
@@ -523,24 +589,22 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
         let series: Vec<evsim::plot::Series> = a
             .solvers
             .iter()
-            .map(|&s| {
-                (
-                    format!("{s} RHS evals"),
-                    points
-                        .iter()
-                        .filter(|p| p.solver == s.into() && p.failure.is_none())
-                        .map(|p| (p.delta, p.rhs_evals as f64))
-                        .collect(),
-                )
-            })
+            .map(|&s| study::delta_series(format!("{s} RHS evals"), s.into(), &points))
             .collect();
         let title = format!(
-            "solver cost against the saturation width, '{}' at rtol {:e}",
-            scenario.name, a.rtol
+            "solver cost against the saturation width\n{}, rtol {:e}",
+            scenario_title(&a.scenario.scenario, &scenario),
+            a.rtol
         );
-        let svg = evsim::plot::log_log_svg(&title, "delta [rad/s]", "RHS evaluations", &series)
-            .map_err(internal)?;
-        out.write_str(&svg)?;
+        let bytes = evsim::plot::render_log_log(
+            format.unwrap_or(evsim::plot::Format::Svg),
+            &title,
+            "delta [rad/s]",
+            "RHS evaluations",
+            &series,
+        )
+        .map_err(internal)?;
+        out.write_bytes(&bytes)?;
     }
     if a.json {
         emit(&json(&points)?)?;

@@ -182,9 +182,9 @@ impl Output {
         Ok(())
     }
 
-    /// Write `text` (see [`Output::write`]).
-    pub fn write_str(&self, text: &str) -> Result<(), Failure> {
-        self.write(|w| w.write_all(text.as_bytes()))
+    /// Write `bytes` (see [`Output::write`]).
+    pub fn write_bytes(&self, bytes: &[u8]) -> Result<(), Failure> {
+        self.write(|w| w.write_all(bytes))
     }
 }
 
@@ -315,7 +315,7 @@ mod tests {
         assert!(err.message.contains("disk on fire"), "{}", err.message);
         assert_eq!(fs::read_to_string(&path).unwrap(), "old");
         assert_eq!(fs::read_dir(dir.path()).unwrap().count(), 1);
-        out.write_str("new").unwrap();
+        out.write_bytes(b"new").unwrap();
         assert_eq!(fs::read_to_string(&path).unwrap(), "new");
     }
 
@@ -325,7 +325,7 @@ mod tests {
         let (file, link) = (dir.path().join("data.csv"), dir.path().join("link.csv"));
         fs::write(&file, "old").unwrap();
         std::os::unix::fs::symlink("data.csv", &link).unwrap();
-        Output::prepare(&link).unwrap().write_str("new").unwrap();
+        Output::prepare(&link).unwrap().write_bytes(b"new").unwrap();
         assert!(
             fs::symlink_metadata(&link)
                 .unwrap()

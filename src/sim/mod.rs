@@ -25,7 +25,7 @@ use crate::model::{ElementsOn, EvModel, Layout, N_STATES, Outputs};
 use crate::ode::{AbsTol, DriverOptions, Observer, Stats, Tolerances};
 use crate::report::Short;
 use crate::scenario::Scenario;
-use observers::{EventLog, Peaks, Trajectory};
+use observers::{DenseOutput, EventLog, Peaks, Trajectory};
 
 /// The default step budget of a run: over 25× the most a built-in drive needs at any
 /// tolerance (RK45 on the full stop, ~37 000 steps at rtol 1e-13, most of them in the brake
@@ -69,6 +69,8 @@ pub struct SimOptions {
     pub max_rows: Option<u64>,
     /// Time tolerance of the located saturation-edge events, s.
     pub event_time_tol: f64,
+    /// Keep the dense output of every step, for [`Simulation::at`] (seven states a step).
+    pub dense_output: bool,
 }
 
 impl Default for SimOptions {
@@ -86,6 +88,7 @@ impl Default for SimOptions {
             max_events: Some(DEFAULT_MAX_EVENTS),
             max_rows: Some(DEFAULT_MAX_ROWS),
             event_time_tol: 1e-12,
+            dense_output: false,
         }
     }
 }
@@ -237,12 +240,80 @@ pub struct Simulation {
     pub peak_motor_current: Peak,
     /// Highest charging current −i, seen at step ends, boundaries and events, A.
     pub peak_charging_current: Peak,
+    /// The steps' dense output, when [`SimOptions::dense_output`] asked for it.
+    #[serde(skip)]
+    pub dense: Option<DenseOutput>,
+}
+
+/// The solution at one instant: the state and every output.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Point {
+    /// The state vector, laid out as [`Simulation::layout`] says.
+    pub state: StateVec,
+    /// Every output there.
+    pub out: Outputs,
 }
 
 impl Simulation {
     /// The last sample.
     pub fn last(&self) -> Option<&Sample> {
         self.samples.last()
+    }
+
+    /// The state and outputs at any `t` the run covered: a sample's own values where there
+    /// is one at `t` (the later of a boundary's two), else the backend's interpolant of the
+    /// step containing `t`, kept when the run had [`SimOptions::dense_output`]. Without it,
+    /// or outside the run, an error ([`sample_at`] re-runs a scenario for one `t`).
+    ///
+    /// ```
+    /// use evsim::{scenario::Scenario, sim::{simulate, SimOptions, SolverKind}};
+    /// let options = SimOptions { dense_output: true, ..SimOptions::new(SolverKind::Rk45, 1e-8) };
+    /// let run = simulate(&Scenario::seed(), &options)?;
+    /// let p = run.at(41.234)?;
+    /// assert!(p.out.t == 41.234 && (p.out.speed - 10.5).abs() < 0.1);
+    /// # Ok::<(), Box<dyn std::error::Error>>(())
+    /// ```
+    pub fn at(&self, t: f64) -> Result<Point> {
+        if let Some(s) = self.samples.iter().rev().find(|s| s.out.t == t) {
+            return Ok(Point {
+                state: s.state,
+                out: s.out,
+            });
+        }
+        let outside = || {
+            Error::invalid(
+                "time",
+                Short(t),
+                match (self.samples.first(), self.last()) {
+                    (Some(a), Some(b)) => {
+                        format!(
+                            "is outside the run, [{}, {}] s",
+                            Short(a.out.t),
+                            Short(b.out.t)
+                        )
+                    }
+                    _ => "is outside the run, which has no samples".into(),
+                },
+            )
+        };
+        let (first, last) = match (self.samples.first(), self.last()) {
+            (Some(a), Some(b)) => (a.out.t, b.out.t),
+            _ => return Err(outside()),
+        };
+        if !(first..=last).contains(&t) {
+            return Err(outside());
+        }
+        let dense = self.dense.as_ref().ok_or_else(|| {
+            Error::Unsupported(
+                "the run kept no dense output: simulate with SimOptions::dense_output, or use sim::sample_at"
+                    .into(),
+            )
+        })?;
+        let (state, model) = dense.state_at(t).ok_or_else(outside)?;
+        Ok(Point {
+            state,
+            out: model.outputs(t, &state),
+        })
     }
 
     /// Samples on the regular grid and at boundaries: the rows every run of a scenario shares
@@ -305,6 +376,126 @@ pub fn check_rows(rows: f64, max_rows: Option<u64>, what: impl FnOnce() -> Strin
     }
 }
 
+/// The state and outputs of `scenario` at `t`, by a run that keeps its dense output up to
+/// `t` (see [`Simulation::at`]).
+pub fn sample_at(scenario: &Scenario, options: &SimOptions, t: f64) -> Result<Point> {
+    let (t0, t_end) = scenario.horizon();
+    if !(t0..=t_end).contains(&t) {
+        return Err(Error::invalid(
+            "time",
+            Short(t),
+            format!("is outside the horizon [{}, {}] s", Short(t0), Short(t_end)),
+        ));
+    }
+    let shortened = scenario.with(|s| s.t_end = Some(t))?;
+    let options = SimOptions {
+        dense_output: true,
+        ..options.clone()
+    };
+    simulate(&shortened, &options).map_err(|e| e.error)?.at(t)
+}
+
+/// Run a scenario, handing each trajectory sample to `sink` as it is made instead of storing
+/// it: the run's memory stays bounded whatever its length, and [`SimOptions::max_rows`]
+/// does not apply. The returned run has no samples; its events, peaks and counters are
+/// complete.
+///
+/// ```
+/// use evsim::{scenario::Scenario, sim::{simulate_with, SimOptions, SolverKind}};
+/// let mut fastest = 0.0f64;
+/// let mut rows = 0;
+/// let run = simulate_with(&Scenario::seed(), &SimOptions::new(SolverKind::Rk45, 1e-6), |s| {
+///     fastest = fastest.max(s.out.speed);
+///     rows += 1;
+/// })?;
+/// assert!(run.samples.is_empty() && rows > 600);
+/// assert!((fastest - run.top_speed.value).abs() < 0.05);
+/// # Ok::<(), evsim::sim::SimError>(())
+/// ```
+pub fn simulate_with(
+    scenario: &Scenario,
+    options: &SimOptions,
+    sink: impl FnMut(&Sample),
+) -> std::result::Result<Simulation, SimError> {
+    let options = SimOptions {
+        max_rows: None,
+        ..options.clone()
+    };
+    run(scenario, &options, Some(Box::new(sink)))
+}
+
+/// A [`Trajectory`] that hands its samples on as they are made.
+struct Streamed<'a> {
+    trajectory: Trajectory,
+    sink: Box<dyn FnMut(&Sample) + 'a>,
+}
+
+impl Streamed<'_> {
+    fn flush(&mut self) {
+        for s in self.trajectory.take_samples() {
+            (self.sink)(&s);
+        }
+    }
+}
+
+impl Observer<EvModel> for Streamed<'_> {
+    fn wants_derivative(&self) -> bool {
+        self.trajectory.wants_derivative()
+    }
+    fn piece_start(
+        &mut self,
+        at: &crate::ode::PointView<'_, EvModel>,
+    ) -> std::result::Result<(), crate::ode::SolverError> {
+        self.trajectory.piece_start(at)?;
+        self.flush();
+        Ok(())
+    }
+    fn step(
+        &mut self,
+        step: &crate::ode::StepView<'_, EvModel>,
+    ) -> std::result::Result<(), crate::ode::SolverError> {
+        self.trajectory.step(step)?;
+        self.flush();
+        Ok(())
+    }
+    fn events(
+        &mut self,
+        at: &crate::ode::EventView<'_, EvModel>,
+    ) -> std::result::Result<(), crate::ode::SolverError> {
+        self.trajectory.events(at)?;
+        self.flush();
+        Ok(())
+    }
+    fn restart(
+        &mut self,
+        at: &crate::ode::PointView<'_, EvModel>,
+    ) -> std::result::Result<(), crate::ode::SolverError> {
+        self.trajectory.restart(at)?;
+        self.flush();
+        Ok(())
+    }
+    fn piece_end(
+        &mut self,
+        at: &crate::ode::PointView<'_, EvModel>,
+    ) -> std::result::Result<(), crate::ode::SolverError> {
+        self.trajectory.piece_end(at)?;
+        self.flush();
+        Ok(())
+    }
+    fn failed(&mut self, at: &crate::ode::PointView<'_, EvModel>, error: &crate::ode::SolverError) {
+        self.trajectory.failed(at, error);
+        self.flush();
+    }
+    fn finish(
+        &mut self,
+        at: &crate::ode::PointView<'_, EvModel>,
+    ) -> std::result::Result<(), crate::ode::SolverError> {
+        self.trajectory.finish(at)?;
+        self.flush();
+        Ok(())
+    }
+}
+
 /// Run a scenario.
 ///
 /// ```
@@ -316,6 +507,15 @@ pub fn check_rows(rows: f64, max_rows: Option<u64>, what: impl FnOnce() -> Strin
 pub fn simulate(
     scenario: &Scenario,
     options: &SimOptions,
+) -> std::result::Result<Simulation, SimError> {
+    run(scenario, options, None)
+}
+
+/// [`simulate`], the samples stored or, with a `sink`, streamed to it.
+fn run<'a>(
+    scenario: &Scenario,
+    options: &SimOptions,
+    sink: Option<Box<dyn FnMut(&Sample) + 'a>>,
 ) -> std::result::Result<Simulation, SimError> {
     let backend = options.validate()?;
     let rows = estimated_rows(scenario, options.output_step)?;
@@ -337,10 +537,28 @@ pub fn simulate(
     )?;
     let layout = *model.layout();
     let y0 = model.initial_state();
-    let mut trajectory = Trajectory::new(t0, options.output_step, rows as usize);
+    let streaming = sink.is_some();
+    let mut trajectory = Trajectory::new(
+        t0,
+        options.output_step,
+        if streaming { 0 } else { rows as usize },
+    );
+    let mut streamed = sink.map(|sink| Streamed {
+        trajectory: Trajectory::new(t0, options.output_step, 64),
+        sink,
+    });
     let mut log = EventLog::default();
     let mut peaks = Peaks::default();
-    let mut observers: [&mut dyn Observer<EvModel>; 3] = [&mut trajectory, &mut log, &mut peaks];
+    let mut dense = options.dense_output.then(DenseOutput::default);
+    let mut observers: Vec<&mut dyn Observer<EvModel>> = match streamed.as_mut() {
+        Some(s) => vec![s],
+        None => vec![&mut trajectory],
+    };
+    observers.push(&mut log);
+    observers.push(&mut peaks);
+    if let Some(d) = dense.as_mut() {
+        observers.push(d);
+    }
     let run = integrate(
         &backend,
         model,
@@ -349,6 +567,7 @@ pub fn simulate(
         &mut observers,
     )
     .map_err(Error::from)?;
+    drop(streamed);
 
     let sim = Simulation {
         scenario: scenario.name.clone(),
@@ -363,6 +582,7 @@ pub fn simulate(
         top_speed: peaks.top_speed,
         peak_motor_current: peaks.motor_current,
         peak_charging_current: peaks.charging_current,
+        dense,
     };
     match run.error {
         None => Ok(sim),

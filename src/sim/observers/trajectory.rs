@@ -53,6 +53,11 @@ impl Trajectory {
         self.samples
     }
 
+    /// The samples recorded since the last call, in time order (for streaming).
+    pub fn take_samples(&mut self) -> std::vec::Drain<'_, Sample> {
+        self.samples.drain(..)
+    }
+
     fn push(&mut self, model: &EvModel, kind: SampleKind, t: f64, y: &[f64]) {
         // Built in the push: a sample is a few hundred bytes, copied once.
         self.samples.push(Sample {
