@@ -302,13 +302,13 @@ mod tests {
     fn changed_keys_name_what_was_set() {
         let base = Scenario::seed();
         assert!(changed_keys(&base, &base).is_empty());
-        let changed = set_key(&base, "parameters.delta", 1e-3.into())
+        let changed = set_key(&base, "parameters.delta", 0.02.into())
             .and_then(|s| set_key(&s, "cutoff", "non-positive".into()))
             .and_then(|s| set_key(&s, "name", "other".into()))
             .unwrap();
         assert_eq!(
             changed_keys(&base, &changed),
-            ["cutoff = \"non-positive\"", "parameters.delta = 0.001"]
+            ["cutoff = \"non-positive\"", "parameters.delta = 0.02"]
         );
     }
 

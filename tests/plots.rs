@@ -279,6 +279,7 @@ fn log_axes_under_a_decade_are_labelled() {
     let labels = text
         .split('>')
         .filter_map(|s| s.split('<').next())
+        .map(str::trim)
         .filter(|s| {
             s.split_once('e')
                 .is_some_and(|(m, e)| m.parse::<f64>().is_ok() && e.parse::<i32>().is_ok())
