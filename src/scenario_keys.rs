@@ -293,6 +293,50 @@ fn parse_value(text: &str) -> toml::Value {
         .unwrap_or_else(|| toml::Value::String(text.to_string()))
 }
 
+/// The keys whose values differ between `base` and `changed`, as `key = value` (arrays as
+/// `key changed`, names and descriptions left out), in the order of a scenario file: what a
+/// figure's title lists as overrides.
+pub fn changed_keys(base: &Scenario, changed: &Scenario) -> Vec<String> {
+    let flat = |s: &Scenario| -> Vec<(String, toml::Value)> {
+        let table: toml::Table = toml::from_str(&s.to_toml()).unwrap_or_default();
+        let mut out = Vec::new();
+        for (key, value) in table {
+            match value {
+                toml::Value::Table(inner) => {
+                    out.extend(inner.into_iter().map(|(k, v)| (format!("{key}.{k}"), v)));
+                }
+                v => out.push((key, v)),
+            }
+        }
+        out
+    };
+    let (a, b) = (flat(base), flat(changed));
+    let value_of = |list: &[(String, toml::Value)], key: &str| {
+        list.iter().find(|(k, _)| k == key).map(|(_, v)| v.clone())
+    };
+    let mut keys: Vec<&str> = valid_keys().collect();
+    // Keys of the form a scenario file may add beyond the settable ones.
+    for (k, _) in a.iter().chain(&b) {
+        if !keys.contains(&k.as_str()) {
+            keys.push(k);
+        }
+    }
+    keys.into_iter()
+        .filter(|k| !matches!(*k, "name" | "description"))
+        .filter_map(|k| {
+            let (old, new) = (value_of(&a, k), value_of(&b, k));
+            if old == new {
+                return None;
+            }
+            Some(match new {
+                Some(toml::Value::Array(_)) => format!("{k} changed"),
+                Some(v) => format!("{k} = {v}"),
+                None => format!("{k} removed"),
+            })
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -441,48 +485,4 @@ mod tests {
         let (_, v) = parse_assignment("name=1 x = 2").unwrap();
         assert_eq!(v, V::String("1 x = 2".into()));
     }
-}
-
-/// The keys whose values differ between `base` and `changed`, as `key = value` (arrays as
-/// `key changed`, names and descriptions left out), in the order of a scenario file: what a
-/// figure's title lists as overrides.
-pub fn changed_keys(base: &Scenario, changed: &Scenario) -> Vec<String> {
-    let flat = |s: &Scenario| -> Vec<(String, toml::Value)> {
-        let table: toml::Table = toml::from_str(&s.to_toml()).unwrap_or_default();
-        let mut out = Vec::new();
-        for (key, value) in table {
-            match value {
-                toml::Value::Table(inner) => {
-                    out.extend(inner.into_iter().map(|(k, v)| (format!("{key}.{k}"), v)));
-                }
-                v => out.push((key, v)),
-            }
-        }
-        out
-    };
-    let (a, b) = (flat(base), flat(changed));
-    let value_of = |list: &[(String, toml::Value)], key: &str| {
-        list.iter().find(|(k, _)| k == key).map(|(_, v)| v.clone())
-    };
-    let mut keys: Vec<&str> = valid_keys().collect();
-    // Keys of the form a scenario file may add beyond the settable ones.
-    for (k, _) in a.iter().chain(&b) {
-        if !keys.contains(&k.as_str()) {
-            keys.push(k);
-        }
-    }
-    keys.into_iter()
-        .filter(|k| !matches!(*k, "name" | "description"))
-        .filter_map(|k| {
-            let (old, new) = (value_of(&a, k), value_of(&b, k));
-            if old == new {
-                return None;
-            }
-            Some(match new {
-                Some(toml::Value::Array(_)) => format!("{k} changed"),
-                Some(v) => format!("{k} = {v}"),
-                None => format!("{k} removed"),
-            })
-        })
-        .collect()
 }

@@ -424,10 +424,13 @@ pub fn simulate_with(
     run(scenario, &options, Some(Box::new(sink)))
 }
 
+/// Where streamed samples go.
+type Sink<'a> = Box<dyn FnMut(&Sample) + 'a>;
+
 /// A [`Trajectory`] that hands its samples on as they are made.
 struct Streamed<'a> {
     trajectory: Trajectory,
-    sink: Box<dyn FnMut(&Sample) + 'a>,
+    sink: Sink<'a>,
 }
 
 impl Streamed<'_> {
@@ -515,7 +518,7 @@ pub fn simulate(
 fn run<'a>(
     scenario: &Scenario,
     options: &SimOptions,
-    sink: Option<Box<dyn FnMut(&Sample) + 'a>>,
+    sink: Option<Sink<'a>>,
 ) -> std::result::Result<Simulation, SimError> {
     let backend = options.validate()?;
     let rows = estimated_rows(scenario, options.output_step)?;

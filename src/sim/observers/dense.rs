@@ -94,7 +94,7 @@ impl Observer<EvModel> for DenseOutput {
 
     fn step(&mut self, step: &StepView<'_, EvModel>) -> Result<(), SolverError> {
         let (t0, t1) = (step.t_start, step.t);
-        if !(t1 > t0) {
+        if t1.partial_cmp(&t0) != Some(std::cmp::Ordering::Greater) {
             return Ok(());
         }
         let mut states = Vec::with_capacity(NODES);
