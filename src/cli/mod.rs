@@ -245,12 +245,13 @@ fn json(value: &impl serde::Serialize) -> Result<String, Failure> {
 fn simulate_cmd(a: SimulateArgs) -> CliResult {
     let scenario = load_scenario(&a.scenario)?;
     let options = sim_options(&a.solver)?;
-    let format = plot_format(a.plot.as_deref())?;
     let panels = plot_panels(a.plot_vars.as_deref())?;
     let outputs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &[&a.scenario.scenario],
     )?;
+    // After the file checks, which say more (the same file twice, the scenario file).
+    let format = plot_format(a.plot.as_deref())?;
     let (sim, error) = run_keeping_partial(&scenario, &options)?;
     // A partial run goes beside the requested files, which keep what they had.
     let destination = |o: &Output| {
@@ -382,11 +383,12 @@ fn study_cmd(a: StudyArgs) -> CliResult {
             Short(options.output_step)
         )
     })?;
-    let format = plot_format(a.plot.as_deref())?;
     let outputs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &[&a.scenario.scenario],
     )?;
+    // After the file checks, which say more (the same file twice, the scenario file).
+    let format = plot_format(a.plot.as_deref())?;
     let total = (options.solvers.len() * options.tolerances().len()) as u64;
     let bar = if std::io::stderr().is_terminal() {
         let bar = indicatif::ProgressBar::new(total);
@@ -479,9 +481,10 @@ fn compare_cmd(a: CompareArgs) -> CliResult {
         )
     })?;
     let names: Vec<&str> = a.scenarios.iter().map(String::as_str).collect();
-    let format = plot_format(a.plot.as_deref())?;
     let panels = plot_panels(a.plot_vars.as_deref())?;
     let outputs = prepare_outputs(&[("--plot", a.plot.as_deref())], &names)?;
+    // After the file checks, which say more (the same file twice, the scenario file).
+    let format = plot_format(a.plot.as_deref())?;
     let mut runs = Vec::new();
     for s in &scenarios {
         runs.push(simulate(s, &options).map_err(|e| {
@@ -578,8 +581,9 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
     for &d in &a.deltas {
         scenario.with(|s| s.params.delta = d)?;
     }
-    let format = plot_format(a.plot.as_deref())?;
     let outputs = prepare_outputs(&[("--plot", a.plot.as_deref())], &[&a.scenario.scenario])?;
+    // After the file checks, which say more (the same file twice, the scenario file).
+    let format = plot_format(a.plot.as_deref())?;
     let solvers: Vec<SolverKind> = a.solvers.iter().map(|&s| s.into()).collect();
     let points = study::delta_study(&scenario, &a.deltas, &solvers, a.rtol)?;
     if let Some(out) = &outputs[0] {
