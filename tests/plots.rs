@@ -192,8 +192,8 @@ fn every_override_is_in_the_title() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(&svg).unwrap();
     for needle in [
-        "parameters.delta = 0.02",
-        "cutoff = &quot;non-positive&quot;",
+        "parameters.delta=0.02",
+        "cutoff=&quot;non-positive&quot;",
         "rk45 at rtol 1e-5",
         "atol 1e-7",
         "output step 0.5 s",
