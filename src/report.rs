@@ -785,6 +785,8 @@ pub struct StudyPointJson {
     pub stats: StatsJson,
     /// Median wall time over the repeats, s.
     pub median_wall_time_s: f64,
+    /// Timed runs of the point (`--min-time`, `--repeats`).
+    pub runs: u32,
 }
 
 /// Which run a study measured against.
@@ -837,6 +839,7 @@ impl StudyJson {
                         jac_evals: p.jac_evals,
                     },
                     median_wall_time_s: p.median_seconds,
+                    runs: p.runs,
                 })
                 .collect(),
         }
