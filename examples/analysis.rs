@@ -442,33 +442,28 @@ fn document(figures: &Path) -> String {
 
     // Figures (not part of the text check; written in regenerate mode only).
     if !figures.as_os_str().is_empty() {
-        evsim::plot::time_histories(
-            &figures.join("compare.svg"),
-            "seed (as printed) and full-stop (both fixes), CVODE at rtol 1e-10",
-            &[("seed", &seed), ("full-stop", &full)],
-        )
-        .expect("compare figure");
+        for ext in ["svg", "png"] {
+            evsim::plot::time_histories(
+                &figures.join(format!("compare.{ext}")),
+                "seed (as printed) and full-stop (both fixes), CVODE at rtol 1e-10",
+                &[("seed", &seed), ("full-stop", &full)],
+            )
+            .expect("compare figure");
+        }
         let series: Vec<evsim::plot::Series> = [SolverKind::Cvode, SolverKind::Rk45]
             .iter()
-            .map(|&s| {
-                (
-                    format!("{s}: RHS evaluations"),
-                    points
-                        .iter()
-                        .filter(|p| p.solver == s && p.failure.is_none())
-                        .map(|p| (p.delta, p.rhs_evals as f64))
-                        .collect(),
-                )
-            })
+            .map(|&s| evsim::study::delta_series(format!("{s}: RHS evaluations"), s, &points))
             .collect();
-        evsim::plot::log_log(
-            &figures.join("delta.svg"),
-            "full-stop at rtol 1e-8: cost against the saturation width",
-            "delta [rad/s]",
-            "RHS evaluations",
-            &series,
-        )
-        .expect("delta figure");
+        for ext in ["svg", "png"] {
+            evsim::plot::log_log(
+                &figures.join(format!("delta.{ext}")),
+                "full-stop at rtol 1e-8: cost against the saturation width",
+                "delta [rad/s]",
+                "RHS evaluations",
+                &series,
+            )
+            .expect("delta figure");
+        }
     }
     d
 }

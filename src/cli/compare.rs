@@ -330,6 +330,9 @@ pub fn compare_cmd(a: CompareArgs) -> CliResult {
         &[("--plot", a.plot.as_deref()), ("--csv", a.csv.as_deref())],
         &inputs,
     )?;
+    // After the file checks, which say more (the same file twice, the scenario file).
+    let format = super::plot_format(a.plot.as_deref())?;
+    let panels = super::plot_panels(a.plot_vars.as_deref())?;
     let mut sims = Vec::new();
     for r in &runs {
         sims.push(simulate(&r.loaded.scenario, &r.options).map_err(|e| {
@@ -357,8 +360,14 @@ pub fn compare_cmd(a: CompareArgs) -> CliResult {
         } else {
             format!("evsim: {} runs compared", runs.len())
         };
-        let svg = evsim::plot::time_histories_svg(&title, &labelled).map_err(internal)?;
-        out.write_str(&svg)?;
+        let bytes = evsim::plot::render_time_histories(
+            format.unwrap_or(evsim::plot::Format::Svg),
+            &title,
+            &labelled,
+            &panels,
+        )
+        .map_err(internal)?;
+        out.write_bytes(&bytes)?;
     }
     let summaries: Vec<Summary> = sims.iter().map(|r| Summary::new(r, None)).collect();
     let figures: Vec<Figures> = summaries

@@ -233,6 +233,27 @@ fn run_keeping_partial(
     }
 }
 
+/// The figure format of `--plot`, refused (exit 2) unless `.svg` or `.png`.
+pub(crate) fn plot_format(path: Option<&Path>) -> Result<Option<evsim::plot::Format>, Failure> {
+    path.map(|p| {
+        evsim::plot::Format::from_path(p).map_err(|_| {
+            Failure::input(format!(
+                "--plot {}: the file must end in .svg or .png",
+                p.display()
+            ))
+        })
+    })
+    .transpose()
+}
+
+/// The panels of `--plot-vars` (default: the case study's nine).
+pub(crate) fn plot_panels(names: Option<&[String]>) -> Result<Vec<evsim::plot::Panel>, Failure> {
+    match names {
+        None => Ok(evsim::plot::default_panels()),
+        Some(names) => evsim::plot::panels(names).map_err(Failure::from),
+    }
+}
+
 /// A failure of evsim's own output (plot, JSON): exit code 1.
 pub(crate) fn internal(e: impl std::fmt::Display) -> Failure {
     Failure {
@@ -248,12 +269,11 @@ pub(crate) fn json(value: &impl serde::Serialize) -> Result<String, Failure> {
 }
 
 /// The title of a run's figure: the scenario, every override, the solver and tolerance.
-fn run_title(loaded: &Loaded, sim: &Simulation) -> String {
+fn run_title(loaded: &Loaded, options: &SimOptions) -> String {
     format!(
-        "evsim: scenario '{}', {} at rtol {:e}",
+        "evsim: scenario '{}'\n{}",
         loaded.described(),
-        sim.solver,
-        sim.rtol
+        evsim::plot::solver_description(options)
     )
 }
 
@@ -261,6 +281,7 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
     let loaded = load_scenario(&a.scenario)?;
     let scenario = &loaded.scenario;
     let options = sim_options(&a.solver)?;
+    let panels = plot_panels(a.plot_vars.as_deref())?;
     let csv_to_stdout = stdout_csv(a.csv.as_deref(), a.json)?;
     let on = evsim::model::ElementsOn::from(&scenario.elements);
     let columns = match &a.columns {
@@ -276,6 +297,8 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &loaded.inputs,
     )?;
+    // After the file checks, which say more (the same file twice, the scenario file).
+    let format = plot_format(a.plot.as_deref())?;
     let (sim, error) = run_keeping_partial(scenario, &options)?;
     // A partial run goes beside the requested files, which keep what they had.
     let destination = |o: &Output| {
@@ -300,12 +323,14 @@ fn simulate_cmd(a: SimulateArgs) -> CliResult {
     }
     if let Some(out) = &outputs[1] {
         let dest = destination(out)?;
-        let svg = evsim::plot::time_histories_svg(
-            &run_title(&loaded, &sim),
+        let bytes = evsim::plot::render_time_histories(
+            format.unwrap_or(evsim::plot::Format::Svg),
+            &run_title(&loaded, &options),
             &[(scenario.name.as_str(), &sim)],
+            &panels,
         )
         .map_err(internal)?;
-        dest.write_str(&svg)?;
+        dest.write_bytes(&bytes)?;
         saved.push(dest.shown().to_path_buf());
     }
     if csv_to_stdout {
@@ -398,6 +423,7 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         rtol_to: a.rtol_to,
         per_decade: a.per_decade,
         repeats: a.repeats,
+        min_time: a.min_time,
         reference_solver: a.reference_solver.map(Into::into),
         reference_rtol: a.reference_rtol,
         jacobian: a.jacobian.into(),
@@ -425,13 +451,16 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &loaded.inputs,
     )?;
-    let total =
-        (options.solvers.len() * options.tolerances().len()) as u64 * u64::from(options.repeats);
+    // After the file checks, which say more (the same file twice, the scenario file).
+    let format = plot_format(a.plot.as_deref())?;
+    let total = (options.solvers.len() * options.tolerances().len()) as u64;
     let bar = if std::io::stderr().is_terminal() {
         let bar = indicatif::ProgressBar::new(total);
         bar.set_style(
-            indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} runs, {elapsed}")
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            indicatif::ProgressStyle::with_template(
+                "{msg} [{bar:40}] {pos}/{len} points, {elapsed}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
         bar.set_message("study");
         Some(bar)
@@ -451,20 +480,31 @@ fn study_cmd(a: StudyArgs) -> CliResult {
         out.write(|w| study.write_csv(w).map_err(csv_io))?;
     }
     if let Some(out) = &outputs[1] {
+        let jacobian = if options.jacobian == evsim::sim::JacobianSource::DifferenceQuotient {
+            ", difference-quotient Jacobian"
+        } else {
+            ""
+        };
+        let grid = if options.output_step == StudyOptions::default().output_step {
+            String::new()
+        } else {
+            format!(", output step {} s", Short(options.output_step))
+        };
         let title = format!(
-            "work-precision on '{}' (reference: {} at rtol {:e})",
+            "work-precision on '{}'\nreference: {} at rtol {:e}{jacobian}{grid}",
             loaded.described(),
             study.reference_solver,
             study.reference_rtol
         );
-        let svg = evsim::plot::log_log_svg(
+        let bytes = evsim::plot::render_log_log(
+            format.unwrap_or(evsim::plot::Format::Svg),
             &title,
             "median wall time [s]",
             "error (max relative, charge/speed/distance)",
             &study.series(),
         )
         .map_err(internal)?;
-        out.write_str(&svg)?;
+        out.write_bytes(&bytes)?;
     }
     if csv_to_stdout {
         emit_with(|w| study.write_csv(w).map_err(csv_io))?;
@@ -514,31 +554,30 @@ fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
         &[("--plot", a.plot.as_deref()), ("--csv", a.csv.as_deref())],
         &loaded.inputs,
     )?;
+    // After the file checks, which say more (the same file twice, the scenario file).
+    let format = plot_format(a.plot.as_deref())?;
     let solvers: Vec<SolverKind> = a.solvers.iter().map(|&s| s.into()).collect();
     let points = study::delta_study(scenario, &a.deltas, &solvers, a.rtol)?;
     if let Some(out) = &outputs[0] {
         let series: Vec<evsim::plot::Series> = a
             .solvers
             .iter()
-            .map(|&s| {
-                (
-                    format!("{s} RHS evals"),
-                    points
-                        .iter()
-                        .filter(|p| p.solver == s.into() && p.failure.is_none())
-                        .map(|p| (p.delta, p.rhs_evals as f64))
-                        .collect(),
-                )
-            })
+            .map(|&s| study::delta_series(format!("{s} RHS evals"), s.into(), &points))
             .collect();
         let title = format!(
-            "solver cost against the saturation width, '{}' at rtol {:e}",
+            "solver cost against the saturation width\n'{}', rtol {:e}",
             loaded.described(),
             a.rtol
         );
-        let svg = evsim::plot::log_log_svg(&title, "delta [rad/s]", "RHS evaluations", &series)
-            .map_err(internal)?;
-        out.write_str(&svg)?;
+        let bytes = evsim::plot::render_log_log(
+            format.unwrap_or(evsim::plot::Format::Svg),
+            &title,
+            "delta [rad/s]",
+            "RHS evaluations",
+            &series,
+        )
+        .map_err(internal)?;
+        out.write_bytes(&bytes)?;
     }
     let records: Vec<report::DeltaJson> = points.iter().map(report::DeltaJson::from).collect();
     if let Some(out) = &outputs[1] {

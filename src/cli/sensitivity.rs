@@ -92,7 +92,11 @@ pub fn run(a: SensitivityArgs) -> CliResult {
             "evsim: sensitivities of scenario '{}' at rtol {:e}, p/Y dY/dp",
             s.scenario, s.rtol
         );
-        out.write_str(&evsim::plot::tornado_svg(&title, &s).map_err(internal)?)?;
+        out.write_bytes(
+            evsim::plot::tornado_svg(&title, &s)
+                .map_err(internal)?
+                .as_bytes(),
+        )?;
     }
     if a.json {
         emit(&json(&JsonReport::new(&s))?)
