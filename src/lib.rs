@@ -59,6 +59,7 @@
 
 #[cfg(feature = "sundials")]
 pub mod cvode;
+pub mod cycle;
 pub mod error;
 pub mod model;
 pub mod ode;

@@ -593,39 +593,49 @@ fn quote_up_to(text: &str, n: usize) -> String {
 }
 
 /// Read a scenario file, refusing what is not a regular file of at most [`MAX_FILE_BYTES`].
-fn read_bounded(path: &Path) -> Result<String> {
+pub(crate) fn read_bounded(path: &Path) -> Result<String> {
+    read_bounded_limit(path, MAX_FILE_BYTES, "scenario file")
+}
+
+/// Read a text file (a `what`, for the messages), refusing what is not a regular file of at
+/// most `limit` bytes, through a bounded reader.
+pub(crate) fn read_bounded_limit(path: &Path, limit: u64, what: &str) -> Result<String> {
     let io = |source| Error::Io {
         path: path.into(),
         source,
     };
-    let refuse = |what: String| Error::ScenarioFile {
+    let refuse = |msg: String| Error::ScenarioFile {
         path: path.display().to_string(),
-        message: what,
+        message: msg,
     };
+    let mib = limit >> 20;
     // Checked before opening: opening a FIFO blocks until someone writes to it.
     let meta = std::fs::metadata(path).map_err(io)?;
     if meta.is_dir() {
-        return Err(refuse("is a directory, not a scenario file".into()));
+        return Err(refuse(format!("is a directory, not a {what}")));
     }
     if !meta.is_file() {
-        return Err(refuse(
-            "is not a regular file (a FIFO, device or socket); give a TOML file".into(),
-        ));
-    }
-    if meta.len() > MAX_FILE_BYTES {
         return Err(refuse(format!(
-            "is {} bytes, more than the {MAX_FILE_BYTES} (16 MiB) a scenario file may have",
+            "is not a regular file (a FIFO, device or socket); give a {}",
+            if what == "scenario file" {
+                "TOML file"
+            } else {
+                what
+            }
+        )));
+    }
+    if meta.len() > limit {
+        return Err(refuse(format!(
+            "is {} bytes, more than the {limit} ({mib} MiB) a {what} may have",
             meta.len()
         )));
     }
     let file = std::fs::File::open(path).map_err(io)?;
     let mut bytes = Vec::new();
-    file.take(MAX_FILE_BYTES + 1)
-        .read_to_end(&mut bytes)
-        .map_err(io)?;
-    if bytes.len() as u64 > MAX_FILE_BYTES {
+    file.take(limit + 1).read_to_end(&mut bytes).map_err(io)?;
+    if bytes.len() as u64 > limit {
         return Err(refuse(format!(
-            "grew past {MAX_FILE_BYTES} bytes (16 MiB) while being read"
+            "grew past {limit} bytes ({mib} MiB) while being read"
         )));
     }
     String::from_utf8(bytes).map_err(|e| {

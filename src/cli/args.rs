@@ -142,6 +142,10 @@ pub enum Command {
     /// The built-in scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+    /// Drive a standard cycle (udds, hwfet, us06, wltc_3b, or a CSV trace) with the speed
+    /// controller: energy, Wh/km, regeneration, SOC, trace miss, solver work.
+    #[command(allow_negative_numbers = true)]
+    Cycle(super::cycle::CycleArgs),
     /// Run a sweep spec's variants in parallel into one results table (Parquet, CSV).
     #[cfg(feature = "sweep")]
     #[command(allow_negative_numbers = true)]

@@ -7,6 +7,7 @@
 //! closed stdout pipe is not an error (see [`output`]).
 
 pub mod args;
+pub mod cycle;
 pub mod output;
 #[cfg(feature = "sweep")]
 pub mod sweep;
@@ -60,6 +61,7 @@ pub fn run(command: Command) -> CliResult {
         Command::Events(a) => events_cmd(a),
         Command::Compare(a) => compare_cmd(a),
         Command::DeltaStudy(a) => delta_cmd(a),
+        Command::Cycle(a) => cycle::cycle_cmd(a),
         #[cfg(feature = "sweep")]
         Command::Sweep(a) => sweep::sweep_cmd(a),
         #[cfg(feature = "sweep")]
