@@ -82,7 +82,8 @@ fn document(figures: &Path) -> String {
             cutoff: Cutoff::Zero,
         },
         ..ScenarioSpec::seed()
-    }).unwrap();
+    })
+    .unwrap();
     let seed = run(&seed_sc);
     let full = run(&full_sc);
     let consistent = run(&consistent_sc);
@@ -241,7 +242,8 @@ fn document(figures: &Path) -> String {
     let cycles16 = run(&Scenario::new(ScenarioSpec {
         cycles: 16,
         ..Scenario::full_stop().into_spec()
-    }).unwrap());
+    })
+    .unwrap());
     let c16 = cycles16.last().unwrap().out;
     let per_cycle = fe.net_charge_drawn;
     let _ = writeln!(
@@ -530,7 +532,10 @@ fn time_limited(sim: &Simulation) -> f64 {
 }
 
 fn peak(sim: &Simulation, f: impl Fn(&Outputs) -> f64) -> f64 {
-    sim.samples.iter().map(|s| f(&s.out)).fold(f64::NEG_INFINITY, f64::max)
+    sim.samples
+        .iter()
+        .map(|s| f(&s.out))
+        .fold(f64::NEG_INFINITY, f64::max)
 }
 
 fn first_event(sim: &Simulation, kind: EventKind) -> Option<f64> {
@@ -575,12 +580,24 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     let row = |name: &str, a: String, b: String| format!("| {name} | {a} | {b} |\n");
     let mut t = String::from("| | `full-stop` | + `[road_load]` |\n|---|---|---|\n");
     for (name, tt) in [("speed at 12 s [m/s]", 12.0), ("speed at 40 s [m/s]", 40.0)] {
-        t += &row(name, sig(at(full, tt, false).speed, 4), sig(at(&road, tt, false).speed, 4));
+        t += &row(
+            name,
+            sig(at(full, tt, false).speed, 4),
+            sig(at(&road, tt, false).speed, 4),
+        );
     }
     t += &row(
         "top speed [m/s]",
-        format!("{} at {} s", sig(full.top_speed.value, 4), sig(full.top_speed.t, 3)),
-        format!("{} at {} s", sig(road.top_speed.value, 4), sig(road.top_speed.t, 3)),
+        format!(
+            "{} at {} s",
+            sig(full.top_speed.value, 4),
+            sig(full.top_speed.t, 3)
+        ),
+        format!(
+            "{} at {} s",
+            sig(road.top_speed.value, 4),
+            sig(road.top_speed.t, 3)
+        ),
     );
     t += &row(
         "driving force at the wheels at 40 s [N]",
@@ -594,12 +611,28 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     );
     t += &row(
         "speed 50 s → 52 s (coast) [m/s]",
-        format!("{} → {}", sig(at(full, 50.0, true).speed, 3), sig(at(full, 52.0, false).speed, 3)),
-        format!("{} → {}", sig(at(&road, 50.0, true).speed, 3), sig(at(&road, 52.0, false).speed, 3)),
+        format!(
+            "{} → {}",
+            sig(at(full, 50.0, true).speed, 3),
+            sig(at(full, 52.0, false).speed, 3)
+        ),
+        format!(
+            "{} → {}",
+            sig(at(&road, 50.0, true).speed, 3),
+            sig(at(&road, 52.0, false).speed, 3)
+        ),
     );
     t += &row("distance [m]", sig(fe.distance, 5), sig(re.distance, 5));
-    t += &row("net charge drawn [C]", sig(fe.net_charge_drawn, 5), sig(re.net_charge_drawn, 5));
-    t += &row("battery energy [J]", sig(fe.energy_battery, 5), sig(re.energy_battery, 5));
+    t += &row(
+        "net charge drawn [C]",
+        sig(fe.net_charge_drawn, 5),
+        sig(re.net_charge_drawn, 5),
+    );
+    t += &row(
+        "battery energy [J]",
+        sig(fe.energy_battery, 5),
+        sig(re.energy_battery, 5),
+    );
     t += &row("road-load work [J]", "0".into(), sig(re.energy_road, 5));
     t += &row(
         "battery energy per km [W·h/km]",
@@ -630,7 +663,11 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     let sixteen = |s: Scenario| s.with(|s| s.cycles = 16).expect("16 cycles");
     let thev16 = run(&sixteen(full_stop_with("thevenin 16", battery)));
     let cap16 = run(&sixteen(Scenario::full_stop()));
-    let (te, t16, c16) = (thev.last().unwrap().out, thev16.last().unwrap().out, cap16.last().unwrap().out);
+    let (te, t16, c16) = (
+        thev.last().unwrap().out,
+        thev16.last().unwrap().out,
+        cap16.last().unwrap().out,
+    );
     let t0 = at(&thev, 0.0, true);
     let sag = |sim: &Simulation| {
         sim.samples
@@ -640,13 +677,21 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     };
     let (cap_min, thev_min) = (sag(full), sag(&thev));
     let mut t = String::from("| | capacitor (`full-stop`) | Thevenin, 13s NMC |\n|---|---|---|\n");
-    t += &row("open-circuit voltage at the start [V]", sig(p.nominal_voltage, 4), sig(t0.open_circuit_voltage, 4));
+    t += &row(
+        "open-circuit voltage at the start [V]",
+        sig(p.nominal_voltage, 4),
+        sig(t0.open_circuit_voltage, 4),
+    );
     t += &row(
         "lowest terminal voltage [V]",
         format!("{} at {} s", sig(cap_min.0, 5), sig(cap_min.1, 3)),
         format!("{} at {} s", sig(thev_min.0, 5), sig(thev_min.1, 3)),
     );
-    t += &row("net charge, one drive [C]", sig(fe.net_charge_drawn, 5), sig(te.net_charge_drawn, 5));
+    t += &row(
+        "net charge, one drive [C]",
+        sig(fe.net_charge_drawn, 5),
+        sig(te.net_charge_drawn, 5),
+    );
     t += &row(
         "open-circuit voltage drop, one drive [V]",
         sig(p.nominal_voltage - fe.open_circuit_voltage, 3),
@@ -695,13 +740,19 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
         p.nominal_voltage / slope(0.45),
         sig(t0.open_circuit_voltage - t16.open_circuit_voltage, 3),
         sig(p.nominal_voltage - c16.open_circuit_voltage, 3),
-        sig(peak(&thev, |o| o.open_circuit_voltage - o.terminal_voltage), 2),
+        sig(
+            peak(&thev, |o| o.open_circuit_voltage - o.terminal_voltage),
+            2
+        ),
         sig(te.distance, 5),
         sig(fe.distance, 5),
     );
 
     // ---- The current limit.
-    let limited = run(&full_stop_with("limit", "current_limit = 16.0\nregen_current_limit = 16.0\n"));
+    let limited = run(&full_stop_with(
+        "limit",
+        "current_limit = 16.0\nregen_current_limit = 16.0\n",
+    ));
     let realistic = run(&Scenario::realistic());
     let low = realistic_with("realistic 1.8 A", |t| {
         t.replace("current_limit = 16.0", "current_limit = 1.8")
@@ -713,20 +764,36 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
         "| | `full-stop` | + 16 A limits | `realistic` (16 A) | `realistic`, 1.8 A traction limit |\n|---|---|---|---|---|\n",
     );
     let line = |name: &str, f: &dyn Fn(&Simulation) -> String| {
-        format!("| {name} | {} |\n", sims.iter().map(|s| f(s)).collect::<Vec<_>>().join(" | "))
+        format!(
+            "| {name} | {} |\n",
+            sims.iter().map(|s| f(s)).collect::<Vec<_>>().join(" | ")
+        )
     };
-    t += &line("peak motor current [A]", &|s| sig(s.peak_motor_current.value, 4));
-    t += &line("peak charging current [A]", &|s| sig(s.peak_charging_current.value, 4));
-    t += &line("peak acceleration [m/s²]", &|s| sig(peak(s, |o| o.acceleration), 3));
+    t += &line("peak motor current [A]", &|s| {
+        sig(s.peak_motor_current.value, 4)
+    });
+    t += &line("peak charging current [A]", &|s| {
+        sig(s.peak_charging_current.value, 4)
+    });
+    t += &line("peak acceleration [m/s²]", &|s| {
+        sig(peak(s, |o| o.acceleration), 3)
+    });
     t += &line("speed at 2.1 s [m/s]", &|s| {
-        let o = s.samples.iter().find(|x| x.kind == SampleKind::Grid && (x.out.t - 2.1).abs() < 1e-9);
+        let o = s
+            .samples
+            .iter()
+            .find(|x| x.kind == SampleKind::Grid && (x.out.t - 2.1).abs() < 1e-9);
         sig(o.unwrap().out.speed, 3)
     });
     t += &line("top speed [m/s]", &|s| sig(s.top_speed.value, 4));
     t += &line("distance [m]", &|s| sig(s.last().unwrap().out.distance, 5));
-    t += &line("charge regenerated [C]", &|s| sig(s.last().unwrap().out.charge_regenerated, 4));
+    t += &line("charge regenerated [C]", &|s| {
+        sig(s.last().unwrap().out.charge_regenerated, 4)
+    });
     t += &line("time at a limit [s]", &|s| sig(time_limited(s), 3));
-    t += &line("energy through the limiting controller [J]", &|s| sig(s.last().unwrap().out.energy_controller, 4));
+    t += &line("energy through the limiting controller [J]", &|s| {
+        sig(s.last().unwrap().out.energy_controller, 4)
+    });
     let a16 = p.torque_constant * 16.0 / (p.ratio_min * p.tire_radius * p.mass);
     let roll_current = 0.015 * p.mass * 9.81 * p.tire_radius * p.ratio_max / p.torque_constant;
     let _ = writeln!(
@@ -741,11 +808,17 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
          3 m/s²) needs about 1.8 A. With road load that is fatal: at m_max the rolling resistance alone\n\
          takes {} A, and the car with a 1.8 A limit tops out at {} m/s. The 16 A limit of `realistic` keeps\n\
          the drive; what the current limit cannot fix is the CVT map, which puts m_min at the launch.\n",
-        sig(p.nominal_voltage * p.nominal_voltage / (4.0 * p.resistance()), 3),
+        sig(
+            p.nominal_voltage * p.nominal_voltage / (4.0 * p.resistance()),
+            3
+        ),
         sig(a16, 3),
         1e3 * first_event(&limited, EventKind::CurrentLimitExit).map_or(f64::NAN, |t| t - 2.0),
         sig(peak(full, |o| o.acceleration), 3),
-        sig(p.torque_constant / (p.ratio_min * p.tire_radius * p.mass), 3),
+        sig(
+            p.torque_constant / (p.ratio_min * p.tire_radius * p.mass),
+            3
+        ),
         sig(roll_current, 2),
         sig(low.top_speed.value, 3),
     );
@@ -774,7 +847,12 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
         cases.push(("stick-slip".into(), stick_sc.clone()));
         for (label, sc) in cases {
             match run_on(&sc, solver, 1e-8) {
-                Err(e) => t += &format!("| {solver} | {label} | failed: {} | | | | |\n", e.replace('|', "/")),
+                Err(e) => {
+                    t += &format!(
+                        "| {solver} | {label} | failed: {} | | | | |\n",
+                        e.replace('|', "/")
+                    )
+                }
                 Ok(sim) => {
                     let stop = first_event(&sim, EventKind::WheelStuck)
                         .or(first_event(&sim, EventKind::BandEntry))
@@ -796,7 +874,11 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
                         "| {solver} | {label} | {} | {} | {} | {} | {} |\n",
                         sig(stop, 9),
                         sig(o.distance, 8),
-                        if o.speed == 0.0 { "0".to_string() } else { format!("{:.1e}", o.speed) },
+                        if o.speed == 0.0 {
+                            "0".to_string()
+                        } else {
+                            format!("{:.1e}", o.speed)
+                        },
                         sim.stats.steps,
                         sim.stats.rhs_evals
                     );
@@ -807,11 +889,14 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     let band_time = p.mass * p.tire_radius * p.tire_radius / p.brake_torque;
     let costs: Vec<String> = cost
         .iter()
-        .map(|(solver, sat, stick)| {
-            format!("{solver} {} → {} RHS evaluations", sat, stick)
-        })
+        .map(|(solver, sat, stick)| format!("{solver} {} → {} RHS evaluations", sat, stick))
         .collect();
-    let gap = |label: &str| converged.iter().find(|c| c.0 == label).map_or(f64::NAN, |c| stick_stop - c.1);
+    let gap = |label: &str| {
+        converged
+            .iter()
+            .find(|c| c.0 == label)
+            .map_or(f64::NAN, |c| stick_stop - c.1)
+    };
     let _ = writeln!(
         d,
         "#### 2.7.4 Stick–slip brakes (§2.5)\n\n\
@@ -867,7 +952,12 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     let limit_events: Vec<_> = r
         .events
         .iter()
-        .filter(|x| matches!(x.kind, EventKind::CurrentLimitEntry | EventKind::CurrentLimitExit))
+        .filter(|x| {
+            matches!(
+                x.kind,
+                EventKind::CurrentLimitEntry | EventKind::CurrentLimitExit
+            )
+        })
         .collect();
     let spans: Vec<(f64, f64)> = limit_events
         .windows(2)
@@ -877,7 +967,10 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     let (traction_span, regen_span) = (spans[0], spans[1]);
     // The other backends against CVODE on the rows every run shares.
     let mut agree = Vec::new();
-    for solver in SolverKind::available_kinds().into_iter().filter(|&k| k != SolverKind::Cvode) {
+    for solver in SolverKind::available_kinds()
+        .into_iter()
+        .filter(|&k| k != SolverKind::Cvode)
+    {
         let other = run_on(&Scenario::realistic(), solver, RTOL).expect("realistic");
         let worst = [
             |o: &Outputs| o.speed,
@@ -940,7 +1033,10 @@ fn variants_section(d: &mut String, full: &Simulation) -> Findings {
     Findings {
         road_top_drop: 100.0 * (1.0 - road.top_speed.value / full.top_speed.value),
         road_wh_km_ratio: (re.energy_battery / re.distance) / (fe.energy_battery / fe.distance),
-        jolt: (peak(full, |o| o.acceleration), peak(&limited, |o| o.acceleration)),
+        jolt: (
+            peak(full, |o| o.acceleration),
+            peak(&limited, |o| o.acceleration),
+        ),
         ocv_ratio: p.nominal_voltage / slope(0.45),
         realistic_top: r.top_speed.value,
         realistic_wh_km: e.energy_battery / 3.6 / e.distance,

@@ -166,15 +166,35 @@ fn stats_count_every_model_evaluation_on_every_backend() {
                 &mut [&mut observer],
             )
             .unwrap();
-            assert!(run.error.is_none(), "{solver} {}: {:?}", scenario.name, run.error);
+            assert!(
+                run.error.is_none(),
+                "{solver} {}: {:?}",
+                scenario.name,
+                run.error
+            );
             let label = format!("{solver} on {}", scenario.name);
             assert_eq!(run.stats.rhs_evals, counters[0].get(), "rhs evals, {label}");
-            assert_eq!(run.stats.root_evals, counters[1].get(), "root evals, {label}");
-            assert_eq!(run.stats.jac_evals, counters[2].get(), "Jacobian evals, {label}");
-            assert!(counters[1].get() > 0, "{label}: the brake phase has root functions");
+            assert_eq!(
+                run.stats.root_evals,
+                counters[1].get(),
+                "root evals, {label}"
+            );
+            assert_eq!(
+                run.stats.jac_evals,
+                counters[2].get(),
+                "Jacobian evals, {label}"
+            );
+            assert!(
+                counters[1].get() > 0,
+                "{label}: the brake phase has root functions"
+            );
             // One accepted internal step per step view (a step cut short by an event is one
             // too); the restarts and pieces as the driver counts them.
-            assert_eq!(run.stats.steps, observer.steps + observer.cut, "steps, {label}");
+            assert_eq!(
+                run.stats.steps,
+                observer.steps + observer.cut,
+                "steps, {label}"
+            );
             assert_eq!(
                 run.stats.restarts,
                 observer.restarts + observer.pieces - 1,
@@ -199,7 +219,11 @@ fn rk45_step_ends_cost_no_extra_evaluation() {
     assert_eq!(st.rhs_evals, 6 * st.attempted_steps + 2 * starts, "{st}");
     // 10 % fewer than the 8986 counted + 1474 uncounted step-end evaluations of the driver
     // before the redesign.
-    assert!((st.rhs_evals as f64) <= 0.9 * (8986.0 + 1474.0), "{}", st.rhs_evals);
+    assert!(
+        (st.rhs_evals as f64) <= 0.9 * (8986.0 + 1474.0),
+        "{}",
+        st.rhs_evals
+    );
 }
 
 #[test]
@@ -215,7 +239,12 @@ fn backend_settings_reach_the_backend() {
     };
     let a = simulate(&scenario, &base).unwrap();
     let b = simulate(&scenario, &limited).unwrap();
-    assert!(b.stats.steps > a.stats.steps, "{} vs {}", b.stats.steps, a.stats.steps);
+    assert!(
+        b.stats.steps > a.stats.steps,
+        "{} vs {}",
+        b.stats.steps,
+        a.stats.steps
+    );
     assert!(b.stats.last_step <= 0.01);
     let loose = SimOptions {
         rk45: evsim::sim::Rk45Settings {
@@ -225,7 +254,10 @@ fn backend_settings_reach_the_backend() {
         ..base.clone()
     };
     let c = simulate(&scenario, &loose).unwrap();
-    assert_ne!(c.stats.steps, a.stats.steps, "the controller's safety factor was used");
+    assert_ne!(
+        c.stats.steps, a.stats.steps,
+        "the controller's safety factor was used"
+    );
     if SolverKind::Cvode.available() {
         let bdf = simulate(&scenario, &SimOptions::new(SolverKind::Cvode, 1e-9)).unwrap();
         let adams = simulate(

@@ -31,7 +31,8 @@ fn constant_stick(theta: f64) -> Scenario {
         name: format!("constant {theta}"),
         profile: StickProfile::new(&[(0.0, theta), (10.0, theta)]).unwrap(),
         ..ScenarioSpec::seed()
-    }).unwrap()
+    })
+    .unwrap()
 }
 
 /// With a constant stick angle and the brakes off, Eqs. (13)–(14) are linear with constant
@@ -88,7 +89,8 @@ fn energy_balance_holds_in_the_consistent_variant() {
             cutoff: Cutoff::Zero,
         },
         ..ScenarioSpec::seed()
-    }).unwrap();
+    })
+    .unwrap();
     for scenario in [consistent, Scenario::full_stop()] {
         for solver in solvers() {
             let o = run(&scenario, solver, 1e-10).last().unwrap().out;
@@ -229,7 +231,10 @@ fn the_rough_figures_of_model_md_hold() {
             close(i_max, 32.0, 0.01) && (t_i - 2.0).abs() < 1e-9,
             "{solver}: peak current {i_max} at {t_i}"
         );
-        let (t_c, i_charge) = (seed.peak_charging_current.t, seed.peak_charging_current.value);
+        let (t_c, i_charge) = (
+            seed.peak_charging_current.t,
+            seed.peak_charging_current.value,
+        );
         assert!(
             close(i_charge, 34.0, 0.02) && (40.0..50.0).contains(&t_c),
             "{solver}: charging {i_charge} at {t_c}"
@@ -307,7 +312,8 @@ fn repeated_profile_runs_the_drive_back_to_back() {
         &Scenario::new(ScenarioSpec {
             cycles: 3,
             ..Scenario::full_stop().into_spec()
-        }).unwrap(),
+        })
+        .unwrap(),
         solver,
         1e-8,
     );

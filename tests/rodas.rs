@@ -5,14 +5,13 @@
 mod support;
 
 use evsim::model::{
-    BatteryVoltage, NET_CHARGE, Cutoff, DISTANCE, EvModel, MOMENTUM, N_STATES, Params,
+    BatteryVoltage, Cutoff, DISTANCE, EvModel, MOMENTUM, N_STATES, NET_CHARGE, Params,
     StickProfile, Variants,
 };
 use evsim::ode::events::{EventLocator, EventOptions};
 use evsim::ode::{
-    Counted,
-    CallbackResult, Direction, Integrator, OdeSystem, SolverError, StepControl, StepOutcome,
-    Tolerances,
+    CallbackResult, Counted, Direction, Integrator, OdeSystem, SolverError, StepControl,
+    StepOutcome, Tolerances,
 };
 use evsim::reference::{Decay, FallingBall, Oscillator, ProtheroRobinson, Robertson, VanDerPol};
 use evsim::rk45::{Rk45, Rk45Config};
@@ -357,11 +356,7 @@ fn ev_segment_at_constant_stick_matches_the_matrix_exponential() {
     let y0: [f64; N_STATES] = model.inner().initial_state().try_into().unwrap();
     let mut integ = Rodas::new_fixed(model, 0.0, &y0, &config(1e-12, 1e-12)).unwrap();
     run_to(&mut integ, 10.0).unwrap();
-    for (k, name) in [
-        (NET_CHARGE, "q1 - q10"),
-        (MOMENTUM, "p11"),
-        (DISTANCE, "x"),
-    ] {
+    for (k, name) in [(NET_CHARGE, "q1 - q10"), (MOMENTUM, "p11"), (DISTANCE, "x")] {
         let rel = ((integ.y()[k] - exact[k]) / exact[k]).abs();
         assert!(
             rel < 1e-9,

@@ -80,7 +80,14 @@ fn drive_from(
     for o in extra.iter_mut() {
         observers.push(&mut **o);
     }
-    let run = integrate(&config, model, &y0, &DriverOptions::default(), &mut observers).unwrap();
+    let run = integrate(
+        &config,
+        model,
+        &y0,
+        &DriverOptions::default(),
+        &mut observers,
+    )
+    .unwrap();
     assert!(run.error.is_none(), "{solver}: {:?}", run.error);
     Driven {
         y: run.y,
@@ -91,7 +98,11 @@ fn drive_from(
 
 /// |a − b| within `rel` of `scale`.
 fn near(a: f64, b: f64, rel: f64, scale: f64, what: &str) {
-    assert!((a - b).abs() <= rel * scale, "{what}: {a} vs {b} ({:.2e} of {scale})", (a - b).abs() / scale);
+    assert!(
+        (a - b).abs() <= rel * scale,
+        "{what}: {a} vs {b} ({:.2e} of {scale})",
+        (a - b).abs() / scale
+    );
 }
 
 fn close(a: f64, b: f64, rel: f64, what: &str) {
@@ -124,7 +135,10 @@ fn seed_and_full_stop_are_unchanged_bit_for_bit() {
                 env!("CARGO_MANIFEST_DIR")
             );
             let before = std::fs::read_to_string(&path).unwrap();
-            assert!(json == before, "{name} on {solver} changed:\n{json}\nwas\n{before}");
+            assert!(
+                json == before,
+                "{name} on {solver} changed:\n{json}\nwas\n{before}"
+            );
             assert_eq!(sim.layout, evsim::model::Layout::base());
         }
     }
@@ -149,14 +163,29 @@ fn coasting_against_drag_follows_the_closed_form() {
         let l = evsim::model::Layout::new(0, true, false, false);
         for sample in d.samples.iter().filter(|s| s.kind == SampleKind::Grid) {
             let t = sample.out.t;
-            close(sample.out.speed, v0 / (1.0 + k * v0 * t), 1e-9, &format!("{solver} v({t})"));
+            close(
+                sample.out.speed,
+                v0 / (1.0 + k * v0 * t),
+                1e-9,
+                &format!("{solver} v({t})"),
+            );
             if t > 0.5 {
-                close(sample.out.distance, (1.0 + k * v0 * t).ln() / k, 1e-9, &format!("{solver} x({t})"));
+                close(
+                    sample.out.distance,
+                    (1.0 + k * v0 * t).ln() / k,
+                    1e-9,
+                    &format!("{solver} x({t})"),
+                );
             }
         }
         let v = v0 / (1.0 + k * v0 * 10.0);
         let lost = 0.5 * M * (v0 * v0 - v * v);
-        close(d.y[l.e_road.unwrap()], lost, 1e-9, &format!("{solver} road-load work"));
+        close(
+            d.y[l.e_road.unwrap()],
+            lost,
+            1e-9,
+            &format!("{solver} road-load work"),
+        );
     }
 }
 
@@ -178,7 +207,12 @@ fn a_constant_grade_decelerates_uniformly() {
         let last = d.samples.last().unwrap().out;
         close(last.speed, v0 - a * t, 1e-9, &format!("{solver} v"));
         close(last.distance, x, 1e-9, &format!("{solver} x"));
-        close(last.energy_road, M * G * grade.sin() * x, 1e-9, &format!("{solver} M g sin x"));
+        close(
+            last.energy_road,
+            M * G * grade.sin() * x,
+            1e-9,
+            &format!("{solver} M g sin x"),
+        );
         close(last.road_load_force, M * G * grade.sin(), 1e-12, "F");
     }
 }
@@ -189,8 +223,14 @@ fn a_constant_grade_decelerates_uniformly() {
 #[test]
 fn rolling_resistance_saturated_and_stick_slip() {
     let (crr, delta, v0) = (0.015, 0.05, 1.0);
-    let road = format!("[road_load]\nrolling_coefficient = {crr}\ndrag_area = 0.0\nrolling_delta = {delta}");
-    let sat = scenario("viscous_friction = 1e-12", "[[0.0, 0.0], [8.0, 0.0]]", &road);
+    let road = format!(
+        "[road_load]\nrolling_coefficient = {crr}\ndrag_area = 0.0\nrolling_delta = {delta}"
+    );
+    let sat = scenario(
+        "viscous_friction = 1e-12",
+        "[[0.0, 0.0], [8.0, 0.0]]",
+        &road,
+    );
     let stick = scenario(
         "viscous_friction = 1e-12",
         "[[0.0, 0.0], [8.0, 0.0]]",
@@ -201,18 +241,44 @@ fn rolling_resistance_saturated_and_stick_slip() {
     let stop = v0 / decel;
     for solver in solvers() {
         let d = drive_from(&sat, solver, 1e-10, |y| y[MOMENTUM] = M * v0, &mut []);
-        let e = d.events.iter().find(|e| e.kind == EventKind::RollingBandEntry).expect("band entry");
-        assert!((e.t - entry).abs() < 1e-8, "{solver}: entry at {} vs {entry}", e.t);
+        let e = d
+            .events
+            .iter()
+            .find(|e| e.kind == EventKind::RollingBandEntry)
+            .expect("band entry");
+        assert!(
+            (e.t - entry).abs() < 1e-8,
+            "{solver}: entry at {} vs {entry}",
+            e.t
+        );
         let v_end = d.samples.last().unwrap().out.speed;
-        close(v_end, delta * (-(decel / delta) * (8.0 - entry)).exp(), 1e-7, &format!("{solver} decay"));
+        close(
+            v_end,
+            delta * (-(decel / delta) * (8.0 - entry)).exp(),
+            1e-7,
+            &format!("{solver} decay"),
+        );
 
         let d = drive_from(&stick, solver, 1e-10, |y| y[MOMENTUM] = M * v0, &mut []);
-        let e = d.events.iter().find(|e| e.kind == EventKind::WheelStuck).expect("stuck");
-        assert!((e.t - stop).abs() < 1e-8, "{solver}: stuck at {} vs {stop}", e.t);
+        let e = d
+            .events
+            .iter()
+            .find(|e| e.kind == EventKind::WheelStuck)
+            .expect("stuck");
+        assert!(
+            (e.t - stop).abs() < 1e-8,
+            "{solver}: stuck at {} vs {stop}",
+            e.t
+        );
         let x_stop = v0 * v0 / (2.0 * decel);
         for s in d.samples.iter().filter(|s| s.out.t > e.t) {
             assert_eq!(s.state[MOMENTUM], 0.0, "{solver} at {}", s.out.t);
-            close(s.out.distance, x_stop, 1e-9, &format!("{solver} x at {}", s.out.t));
+            close(
+                s.out.distance,
+                x_stop,
+                1e-9,
+                &format!("{solver} x at {}", s.out.t),
+            );
         }
     }
 }
@@ -248,16 +314,48 @@ fn an_rc_pair_charges_with_the_circuits_time_constant() {
         // Books are compared with their size at the end: early on they are tiny, and their
         // error is the tolerance's absolute part.
         let (r0_end, rc_end, ra_end) = (r0 * int_i2(10.0), int_v2(10.0) / r, 1.5 * int_i2(10.0));
-        for sample in sim.samples.iter().filter(|s| s.kind == SampleKind::Grid && s.out.t > 0.0) {
+        for sample in sim
+            .samples
+            .iter()
+            .filter(|s| s.kind == SampleKind::Grid && s.out.t > 0.0)
+        {
             let (t, o) = (sample.out.t, &sample.out);
             assert!(o.wheel_stuck && o.speed == 0.0, "{solver}: held at {t}");
             close(o.rc_voltage[0], v(t), 1e-9, &format!("{solver} V({t})"));
             close(o.motor_current, i(t), 1e-9, &format!("{solver} i({t})"));
-            close(o.net_charge_drawn, (e * t - int_v(t)) / rt, 1e-9, &format!("{solver} q({t})"));
-            near(sample.state[l.e_r0.unwrap()], r0 * int_i2(t), 1e-8, r0_end, &format!("{solver} R0 book at {t}"));
-            near(sample.state[l.e_rc.unwrap()], int_v2(t) / r, 1e-8, rc_end, &format!("{solver} RC book at {t}"));
-            close(o.energy_battery, e * o.net_charge_drawn, 1e-12, &format!("{solver} OCV book"));
-            near(o.energy_resistance, 1.5 * int_i2(t), 1e-8, ra_end, &format!("{solver} armature book"));
+            close(
+                o.net_charge_drawn,
+                (e * t - int_v(t)) / rt,
+                1e-9,
+                &format!("{solver} q({t})"),
+            );
+            near(
+                sample.state[l.e_r0.unwrap()],
+                r0 * int_i2(t),
+                1e-8,
+                r0_end,
+                &format!("{solver} R0 book at {t}"),
+            );
+            near(
+                sample.state[l.e_rc.unwrap()],
+                int_v2(t) / r,
+                1e-8,
+                rc_end,
+                &format!("{solver} RC book at {t}"),
+            );
+            close(
+                o.energy_battery,
+                e * o.net_charge_drawn,
+                1e-12,
+                &format!("{solver} OCV book"),
+            );
+            near(
+                o.energy_resistance,
+                1.5 * int_i2(t),
+                1e-8,
+                ra_end,
+                &format!("{solver} armature book"),
+            );
         }
     }
 }
@@ -306,8 +404,18 @@ fn the_ocv_book_is_the_tables_integral() {
         let sim = run(&Scenario::realistic(), solver, 1e-10);
         let o = sim.last().unwrap().out;
         let soc0 = 0.45;
-        close(o.state_of_charge, soc0 - o.net_charge_drawn / q, 1e-12, "SOC");
-        close(o.energy_battery, q * table.integral(o.state_of_charge, soc0), 1e-9, &format!("{solver} OCV energy"));
+        close(
+            o.state_of_charge,
+            soc0 - o.net_charge_drawn / q,
+            1e-12,
+            "SOC",
+        );
+        close(
+            o.energy_battery,
+            q * table.integral(o.state_of_charge, soc0),
+            1e-9,
+            &format!("{solver} OCV energy"),
+        );
     }
 }
 
@@ -367,12 +475,34 @@ fn the_current_limit_holds_a_plateau() {
     let kb = b * (1.0 / (m * m) + 1.0) / (M * rt * rt);
     let v = |t: f64| alpha * limit / (m * rt * kb * M) * (1.0 - (-kb * t).exp());
     for solver in solvers() {
-        let mut watch = LimitWatch { traction: limit, regen: limit, checked: 0, worst: f64::NEG_INFINITY };
+        let mut watch = LimitWatch {
+            traction: limit,
+            regen: limit,
+            checked: 0,
+            worst: f64::NEG_INFINITY,
+        };
         let d = drive_from(&s, solver, 1e-10, |_| {}, &mut [&mut watch]);
-        let exit = d.events.iter().find(|e| e.kind == EventKind::CurrentLimitExit).expect("exit");
-        assert!(d.events.iter().all(|e| e.kind != EventKind::CurrentLimitEntry), "starts limited");
-        let plateau: Vec<_> = d.samples.iter().filter(|s| s.out.t > 0.0 && s.out.t < exit.t).collect();
-        assert!(plateau.len() > 5, "{solver}: the plateau lasts {} s", exit.t);
+        let exit = d
+            .events
+            .iter()
+            .find(|e| e.kind == EventKind::CurrentLimitExit)
+            .expect("exit");
+        assert!(
+            d.events
+                .iter()
+                .all(|e| e.kind != EventKind::CurrentLimitEntry),
+            "starts limited"
+        );
+        let plateau: Vec<_> = d
+            .samples
+            .iter()
+            .filter(|s| s.out.t > 0.0 && s.out.t < exit.t)
+            .collect();
+        assert!(
+            plateau.len() > 5,
+            "{solver}: the plateau lasts {} s",
+            exit.t
+        );
         for sample in plateau {
             let o = &sample.out;
             assert_eq!(o.motor_current, limit);
@@ -380,12 +510,31 @@ fn the_current_limit_holds_a_plateau() {
             close(o.speed, v(o.t), 1e-9, &format!("{solver} v({})", o.t));
             // Power balance across the converter.
             let u_a = alpha * o.motor_speed + 1.5 * limit;
-            close(o.terminal_voltage * -o.battery_current, u_a * limit, 1e-12, "u_t i_b = u_a i_a");
+            close(
+                o.terminal_voltage * -o.battery_current,
+                u_a * limit,
+                1e-12,
+                "u_t i_b = u_a i_a",
+            );
         }
         // At the exit the unconstrained current is back at the limit: the back-EMF there.
-        let o = d.samples.iter().find(|s| s.kind == SampleKind::Event && s.out.t == exit.t).unwrap().out;
-        close((o.driving_voltage - alpha * o.motor_speed) / 1.5001, limit, 1e-9, "i_u at the exit");
-        assert!(watch.checked > 20 && watch.worst <= 1e-9, "{solver}: {} checks", watch.checked);
+        let o = d
+            .samples
+            .iter()
+            .find(|s| s.kind == SampleKind::Event && s.out.t == exit.t)
+            .unwrap()
+            .out;
+        close(
+            (o.driving_voltage - alpha * o.motor_speed) / 1.5001,
+            limit,
+            1e-9,
+            "i_u at the exit",
+        );
+        assert!(
+            watch.checked > 20 && watch.worst <= 1e-9,
+            "{solver}: {} checks",
+            watch.checked
+        );
     }
 }
 
@@ -395,7 +544,12 @@ fn the_current_limit_holds_a_plateau() {
 fn the_current_stays_within_both_limits_all_drive() {
     let s = toml("current_limit = 12.0\nregen_current_limit = 8.0\n");
     for solver in solvers() {
-        let mut watch = LimitWatch { traction: 12.0, regen: 8.0, checked: 0, worst: f64::NEG_INFINITY };
+        let mut watch = LimitWatch {
+            traction: 12.0,
+            regen: 8.0,
+            checked: 0,
+            worst: f64::NEG_INFINITY,
+        };
         let d = drive_from(&s, solver, 1e-8, |_| {}, &mut [&mut watch]);
         let sides: Vec<_> = d
             .events
@@ -403,10 +557,20 @@ fn the_current_stays_within_both_limits_all_drive() {
             .filter(|e| e.kind == EventKind::CurrentLimitEntry)
             .map(|e| e.edge.unwrap().sign())
             .collect();
-        assert!(sides.contains(&1) && sides.contains(&-1), "{solver}: {sides:?}");
+        assert!(
+            sides.contains(&1) && sides.contains(&-1),
+            "{solver}: {sides:?}"
+        );
         assert!(watch.checked > 100, "{solver}");
-        let min = d.samples.iter().map(|s| s.out.motor_current).fold(f64::INFINITY, f64::min);
-        assert!((min + 8.0).abs() < 1e-9, "{solver}: the regenerative limit binds ({min})");
+        let min = d
+            .samples
+            .iter()
+            .map(|s| s.out.motor_current)
+            .fold(f64::INFINITY, f64::min);
+        assert!(
+            (min + 8.0).abs() < 1e-9,
+            "{solver}: the regenerative limit binds ({min})"
+        );
     }
 }
 
@@ -421,7 +585,9 @@ fn the_current_stays_within_both_limits_all_drive() {
 /// even where y0 = y1.)
 #[test]
 fn stick_slip_brakes_stop_and_hold_without_creep() {
-    let s = toml("battery_voltage = \"consistent\"\ncutoff = \"non-positive\"\nbrake_friction = \"stick-slip\"\n");
+    let s = toml(
+        "battery_voltage = \"consistent\"\ncutoff = \"non-positive\"\nbrake_friction = \"stick-slip\"\n",
+    );
     let (b, rt, tb, m) = (0.1, 0.3, 200.0, 0.1);
     let kb = b * (1.0 / (m * m) + 1.0) / (M * rt * rt);
     for solver in solvers() {
@@ -434,23 +600,47 @@ fn stick_slip_brakes_stop_and_hold_without_creep() {
             .unwrap();
         let p0 = at52.state[MOMENTUM];
         let t_stop = 52.0 + (1.0 + p0 * rt * kb / tb).ln() / kb;
-        let stuck: Vec<_> = sim.events.iter().filter(|e| e.kind == EventKind::WheelStuck).collect();
+        let stuck: Vec<_> = sim
+            .events
+            .iter()
+            .filter(|e| e.kind == EventKind::WheelStuck)
+            .collect();
         assert_eq!(stuck.len(), 1, "{solver}");
-        assert!((stuck[0].t - t_stop).abs() < 1e-9, "{solver}: {} vs {t_stop}", stuck[0].t);
-        let held: Vec<_> = sim.samples.iter().filter(|s| s.out.t > stuck[0].t).collect();
+        assert!(
+            (stuck[0].t - t_stop).abs() < 1e-9,
+            "{solver}: {} vs {t_stop}",
+            stuck[0].t
+        );
+        let held: Vec<_> = sim
+            .samples
+            .iter()
+            .filter(|s| s.out.t > stuck[0].t)
+            .collect();
         let x = held.last().unwrap().out.distance;
         for s in &held {
             assert_eq!(s.state[MOMENTUM], 0.0, "{solver} creeps at {}", s.out.t);
             assert!(s.out.wheel_stuck);
             if s.kind == SampleKind::Grid {
-                assert!((s.out.distance - x).abs() <= 2.0 * f64::EPSILON * x, "{solver} at {}", s.out.t);
+                assert!(
+                    (s.out.distance - x).abs() <= 2.0 * f64::EPSILON * x,
+                    "{solver} at {}",
+                    s.out.t
+                );
             } else {
-                assert_eq!(s.out.distance.to_bits(), x.to_bits(), "{solver} moves at {}", s.out.t);
+                assert_eq!(
+                    s.out.distance.to_bits(),
+                    x.to_bits(),
+                    "{solver} moves at {}",
+                    s.out.t
+                );
             }
         }
         assert!(held.iter().filter(|s| s.kind != SampleKind::Grid).count() >= 3);
         assert_eq!(sim.last().unwrap().out.speed, 0.0);
-        assert!(sim.events.iter().all(|e| e.kind != EventKind::BandEntry), "no band");
+        assert!(
+            sim.events.iter().all(|e| e.kind != EventKind::BandEntry),
+            "no band"
+        );
     }
 }
 
@@ -485,13 +675,24 @@ fn a_stuck_wheel_releases_at_the_static_limit() {
     }
     for solver in solvers() {
         let sim = run(&s, solver, 1e-10);
-        let release = sim.events.iter().find(|e| e.kind == EventKind::WheelReleased).expect("release");
+        let release = sim
+            .events
+            .iter()
+            .find(|e| e.kind == EventKind::WheelReleased)
+            .expect("release");
         assert_eq!(release.edge.unwrap().sign(), 1, "forward");
-        assert!((release.t - lo).abs() < 1e-8, "{solver}: released at {} vs {lo}", release.t);
+        assert!(
+            (release.t - lo).abs() < 1e-8,
+            "{solver}: released at {} vs {lo}",
+            release.t
+        );
         for s in sim.samples.iter().filter(|s| s.out.t < release.t) {
             assert_eq!(s.out.speed, 0.0, "{solver}: held at {}", s.out.t);
         }
-        assert!(sim.last().unwrap().out.speed > 0.1, "{solver}: it moves after");
+        assert!(
+            sim.last().unwrap().out.speed > 0.1,
+            "{solver}: it moves after"
+        );
     }
 }
 
@@ -503,17 +704,48 @@ fn a_stuck_wheel_releases_at_the_static_limit() {
 fn saturated_friction_converges_to_stick_slip() {
     let base = "battery_voltage = \"consistent\"\ncutoff = \"non-positive\"\n";
     let solver = SolverKind::Rodas;
-    let stick = run(&toml(&format!("{base}brake_friction = \"stick-slip\"\n")), solver, 1e-10);
-    let t_stop = stick.events.iter().find(|e| e.kind == EventKind::WheelStuck).unwrap().t;
-    let (x, eb) = (stick.last().unwrap().out.distance, stick.last().unwrap().out.energy_brake);
+    let stick = run(
+        &toml(&format!("{base}brake_friction = \"stick-slip\"\n")),
+        solver,
+        1e-10,
+    );
+    let t_stop = stick
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::WheelStuck)
+        .unwrap()
+        .t;
+    let (x, eb) = (
+        stick.last().unwrap().out.distance,
+        stick.last().unwrap().out.energy_brake,
+    );
     let band_time = M * 0.3 * 0.3 / 200.0;
     for delta in [1e-1, 1e-2, 1e-3, 1e-4, 1e-5] {
-        let sat = run(&toml(&format!("{base}[parameters]\ndelta = {delta}\n")), solver, 1e-10);
-        let entry = sat.events.iter().find(|e| e.kind == EventKind::BandEntry).unwrap().t;
+        let sat = run(
+            &toml(&format!("{base}[parameters]\ndelta = {delta}\n")),
+            solver,
+            1e-10,
+        );
+        let entry = sat
+            .events
+            .iter()
+            .find(|e| e.kind == EventKind::BandEntry)
+            .unwrap()
+            .t;
         let o = sat.last().unwrap().out;
-        let diff = [(t_stop - entry).abs(), (o.distance - x).abs(), (o.energy_brake - eb).abs()];
-        assert!((diff[0] / delta - band_time).abs() < 0.01 * band_time, "δ {delta}: {diff:?}");
-        assert!(diff[1] < 0.02 * delta * delta + 1e-11, "δ {delta}: {diff:?}");
+        let diff = [
+            (t_stop - entry).abs(),
+            (o.distance - x).abs(),
+            (o.energy_brake - eb).abs(),
+        ];
+        assert!(
+            (diff[0] / delta - band_time).abs() < 0.01 * band_time,
+            "δ {delta}: {diff:?}"
+        );
+        assert!(
+            diff[1] < 0.02 * delta * delta + 1e-11,
+            "δ {delta}: {diff:?}"
+        );
         assert!(diff[2] < 0.02 * delta * delta + 1e-9, "δ {delta}: {diff:?}");
     }
 }
@@ -571,20 +803,31 @@ fn backends_agree_with_every_element_on() {
         ("brake energy", |o| o.energy_brake),
     ];
     for s in everything() {
-        let runs: Vec<_> = solvers().into_iter().map(|k| (k, run(&s, k, 1e-10))).collect();
+        let runs: Vec<_> = solvers()
+            .into_iter()
+            .map(|k| (k, run(&s, k, 1e-10)))
+            .collect();
         let (k0, r0) = &runs[0];
         for (k, r) in &runs[1..] {
             let a: Vec<_> = r0.shared_rows().collect();
             let b: Vec<_> = r.shared_rows().collect();
             assert_eq!(a.len(), b.len(), "{} rows", s.name);
             for (name, get) in read {
-                let scale = a.iter().map(|x| get(&x.out).abs()).fold(0.0, f64::max).max(1e-12);
+                let scale = a
+                    .iter()
+                    .map(|x| get(&x.out).abs())
+                    .fold(0.0, f64::max)
+                    .max(1e-12);
                 let worst = a
                     .iter()
                     .zip(&b)
                     .map(|(x, y)| (get(&x.out) - get(&y.out)).abs() / scale)
                     .fold(0.0, f64::max);
-                assert!(worst <= 1e-7, "{}: {name}, {k0} vs {k}: {worst:.2e}", s.name);
+                assert!(
+                    worst <= 1e-7,
+                    "{}: {name}, {k0} vs {k}: {worst:.2e}",
+                    s.name
+                );
             }
             let kinds = |r: &Simulation| r.events.iter().map(|e| e.kind).collect::<Vec<_>>();
             assert_eq!(kinds(r0), kinds(r), "{}: the same events", s.name);
@@ -606,19 +849,40 @@ fn element_keys_are_checked_and_named() {
         ("brake_friction = \"sticky\"\n", "brake_friction"),
         ("[battery]\nr0 = 0.01\n", "battery.r0"),
         ("[battery]\nmodel = \"lead\"\n", "model"),
-        ("[battery]\nmodel = \"thevenin\"\nocv = \"lfp\"\n", "nmc-13s"),
-        ("[battery]\nmodel = \"thevenin\"\nocv = [[0.0, 40.0]]\n", "battery.ocv"),
-        ("[battery]\nmodel = \"thevenin\"\nrc = [[1.0]]\n", "battery.rc[0]"),
-        ("[battery]\nmodel = \"thevenin\"\nrc = [[1.0, -1.0]]\n", "battery.rc[0]"),
-        ("[battery]\nmodel = \"thevenin\"\ninitial_soc = -0.1\n", "battery.initial_soc"),
+        (
+            "[battery]\nmodel = \"thevenin\"\nocv = \"lfp\"\n",
+            "nmc-13s",
+        ),
+        (
+            "[battery]\nmodel = \"thevenin\"\nocv = [[0.0, 40.0]]\n",
+            "battery.ocv",
+        ),
+        (
+            "[battery]\nmodel = \"thevenin\"\nrc = [[1.0]]\n",
+            "battery.rc[0]",
+        ),
+        (
+            "[battery]\nmodel = \"thevenin\"\nrc = [[1.0, -1.0]]\n",
+            "battery.rc[0]",
+        ),
+        (
+            "[battery]\nmodel = \"thevenin\"\ninitial_soc = -0.1\n",
+            "battery.initial_soc",
+        ),
     ] {
         let err = Scenario::from_toml_str(text).unwrap_err().to_string();
         assert!(err.contains(needle), "{text}: {err}");
         assert!(!err.contains('\n'), "one line: {err}");
     }
-    let s = toml("brake_friction = \"stick-slip\"\n[road_load]\ngrade = 0.01\n[battery]\nmodel = \"thevenin\"\nocv = [[0.0, 40.0], [0.5, 47.0], [1.0, 50.0]]\nrc = [[0.01, 100.0]]\n");
+    let s = toml(
+        "brake_friction = \"stick-slip\"\n[road_load]\ngrade = 0.01\n[battery]\nmodel = \"thevenin\"\nocv = [[0.0, 40.0], [0.5, 47.0], [1.0, 50.0]]\nrc = [[0.01, 100.0]]\n",
+    );
     assert_eq!(Scenario::from_toml_str(&s.to_toml()).unwrap(), s);
-    assert_eq!(s.elements.road_load.unwrap().rolling_coefficient, 0.015, "defaults fill the table");
+    assert_eq!(
+        s.elements.road_load.unwrap().rolling_coefficient,
+        0.015,
+        "defaults fill the table"
+    );
     assert!(!s.elements.all_off());
 }
 
@@ -641,10 +905,19 @@ fn an_empty_battery_is_a_clear_error() {
 fn the_realistic_drive_logs_its_modes() {
     let sim = run(&Scenario::realistic(), solvers()[0], 1e-8);
     let kinds: Vec<EventKind> = sim.events.iter().map(|e| e.kind).collect();
-    for k in [EventKind::CurrentLimitEntry, EventKind::CurrentLimitExit, EventKind::WheelStuck] {
+    for k in [
+        EventKind::CurrentLimitEntry,
+        EventKind::CurrentLimitExit,
+        EventKind::WheelStuck,
+    ] {
         assert!(kinds.contains(&k), "{k}: {kinds:?}");
     }
-    let stuck = sim.events.iter().find(|e| e.kind == EventKind::WheelStuck).unwrap().t;
+    let stuck = sim
+        .events
+        .iter()
+        .find(|e| e.kind == EventKind::WheelStuck)
+        .unwrap()
+        .t;
     for s in &sim.samples {
         if s.out.t > stuck {
             assert!(s.out.wheel_stuck && s.out.speed == 0.0);

@@ -321,13 +321,14 @@ impl CycleModel {
             ..Point::default()
         };
         let limit = d.traction_limit;
-        // The efficient root of i_u(m) = i_need(m): u = 1/m = 2 F R r_t / (α (e + √D)).
+        // The efficient root of i_u(m) = i_need(m), the one of least current:
+        // m = 2 α ω_w / (e + √D), D = e² − 4 ω_w F R r_t (the other root is the stall side).
         let ratio_direct = || {
             let disc = emf * emf - 4.0 * omega_w * f_demand * r_loop * rt;
-            if disc < 0.0 || f_demand <= 0.0 {
+            if disc < 0.0 {
                 return f64::INFINITY;
             }
-            alpha * (emf + disc.sqrt()) / (2.0 * f_demand * r_loop * rt)
+            2.0 * alpha * omega_w / (emf + disc.sqrt())
         };
         let ratio_limit = alpha * omega_w / (emf - r_loop * limit);
         let (ratio, i_a, direct) = match mode {
@@ -455,13 +456,17 @@ impl CycleModel {
     /// The mode the state implies at `(t, y)`, coming from `was`.
     fn decide(&self, t: f64, y: &[f64], held: bool) -> DriveMode {
         let probe = |mode| self.point_in(t, y, mode).ok();
-        let Some(pt) = probe(DriveMode::Held) else {
+        let stopped = held || y[MOMENTUM] <= 0.0;
+        let probe_mode = if stopped {
+            DriveMode::Held
+        } else {
+            DriveMode::Launch { sat: false }
+        };
+        let Some(pt) = probe(probe_mode) else {
             return DriveMode::Held;
         };
-        if held || y[MOMENTUM] <= 0.0 {
-            if pt.f_demand - self.static_force() <= 0.0 {
-                return DriveMode::Held;
-            }
+        if stopped && pt.f_demand - self.static_force() <= 0.0 {
+            return DriveMode::Held;
         }
         let f = pt.f_demand;
         let p = self.params();
@@ -470,7 +475,7 @@ impl CycleModel {
             let Some(pt) = probe(DriveMode::Launch { sat: false }) else {
                 return DriveMode::Launch { sat: true };
             };
-            let launch = pt.i_u_min - pt.i_need > 0.0;
+            let launch = pt.i_u_min - pt.i_need.min(d.traction_limit) > 0.0;
             if launch {
                 return DriveMode::Launch {
                     sat: pt.i_need >= d.traction_limit,

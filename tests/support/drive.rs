@@ -21,7 +21,11 @@ pub struct Driven {
 /// and the initial state.
 pub fn setup(
     scenario: &Scenario,
-) -> (Counted<EvModel>, Vec<evsim::model::Segment>, [f64; N_STATES]) {
+) -> (
+    Counted<EvModel>,
+    Vec<evsim::model::Segment>,
+    [f64; N_STATES],
+) {
     let profile = scenario.drive_profile();
     let (_, t_end) = scenario.horizon();
     let model =
@@ -48,7 +52,12 @@ pub fn drive<I: Integrator<Problem = Counted<EvModel>>>(
 ) -> Result<Driven, SolverError> {
     let mut stats = Stats::default();
     let mut count = EventCount::default();
-    driver::run(integ, &DriverOptions::default(), &mut [&mut count], &mut stats)?;
+    driver::run(
+        integ,
+        &DriverOptions::default(),
+        &mut [&mut count],
+        &mut stats,
+    )?;
     let mut y = [0.0; N_STATES];
     y.copy_from_slice(integ.y());
     Ok(Driven {
