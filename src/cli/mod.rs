@@ -9,7 +9,6 @@
 pub mod args;
 pub mod cycle;
 pub mod output;
-#[cfg(feature = "sweep")]
 pub mod sweep;
 
 use std::io::IsTerminal;
@@ -62,9 +61,7 @@ pub fn run(command: Command) -> CliResult {
         Command::Compare(a) => compare_cmd(a),
         Command::DeltaStudy(a) => delta_cmd(a),
         Command::Cycle(a) => cycle::cycle_cmd(a),
-        #[cfg(feature = "sweep")]
         Command::Sweep(a) => sweep::sweep_cmd(a),
-        #[cfg(feature = "sweep")]
         Command::Merge(a) => sweep::merge_cmd(a),
         Command::Scenario(ScenarioCommand::List) => {
             let mut text = String::new();
