@@ -266,3 +266,71 @@ fn draw_log_log<DB: DrawingBackend>(
         .draw()?;
     Ok(())
 }
+
+/// One panel of [`panels_svg`]: caption, unit, and its labelled series of (t, value) points.
+pub type SeriesPanel<'a> = (&'a str, &'a str, Vec<(&'a str, Vec<(f64, f64)>)>);
+
+/// Panels of time series in one column (a drive cycle's trace and achieved speed, stick,
+/// current, SOC), series overlaid with a legend, as SVG text.
+pub fn panels_svg(title: &str, panels: &[SeriesPanel<'_>]) -> Result<String> {
+    let mut svg = String::new();
+    {
+        let height = 60 + 260 * panels.len() as u32;
+        let root = SVGBackend::with_string(&mut svg, (1400, height)).into_drawing_area();
+        draw_panels(&root, title, panels).map_err(in_memory)?;
+        root.present().map_err(in_memory)?;
+    }
+    Ok(svg)
+}
+
+fn draw_panels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    panels: &[SeriesPanel<'_>],
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 22))?;
+    let points = || {
+        panels
+            .iter()
+            .flat_map(|p| p.2.iter().flat_map(|s| s.1.iter()))
+    };
+    let t0 = points().map(|p| p.0).fold(f64::INFINITY, f64::min);
+    let t1 = points().map(|p| p.0).fold(f64::NEG_INFINITY, f64::max);
+    let (t0, t1) = if t0 < t1 { (t0, t1) } else { (0.0, 1.0) };
+    for (area, (name, unit, series)) in root.split_evenly((panels.len(), 1)).iter().zip(panels) {
+        let (lo, hi) = series
+            .iter()
+            .flat_map(|s| s.1.iter().map(|p| p.1))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            });
+        let (lo, hi) = padded(lo, hi);
+        let mut chart = ChartBuilder::on(area)
+            .caption(format!("{name} [{unit}]"), ("sans-serif", 16))
+            .margin(8)
+            .x_label_area_size(28)
+            .y_label_area_size(62)
+            .build_cartesian_2d(t0..t1, lo..hi)?;
+        chart
+            .configure_mesh()
+            .x_desc("t [s]")
+            .light_line_style(WHITE.mix(0.0))
+            .draw()?;
+        for (k, (label, pts)) in series.iter().enumerate() {
+            let color = PALETTE[k % PALETTE.len()];
+            chart
+                .draw_series(LineSeries::new(pts.iter().copied(), color.stroke_width(1)))?
+                .label(*label)
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], color));
+        }
+        if series.len() > 1 {
+            chart
+                .configure_series_labels()
+                .background_style(WHITE.mix(0.8))
+                .border_style(BLACK)
+                .draw()?;
+        }
+    }
+    Ok(())
+}

@@ -24,6 +24,10 @@ pub struct CycleArgs {
     /// Write the trajectory on a 0.1 s grid (units in the header).
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
+    /// Draw the trace against the achieved speed, the stick and ratio, the currents and the
+    /// SOC into one SVG file.
+    #[arg(long, value_name = "FILE.svg")]
+    pub plot: Option<PathBuf>,
     /// Print one JSON object instead of the summary.
     #[arg(long)]
     pub json: bool,
@@ -37,10 +41,16 @@ pub fn cycle_cmd(a: CycleArgs) -> CliResult {
         .into_iter()
         .filter(|s| std::path::Path::new(s).exists())
         .collect();
-    let outs = prepare_outputs(&[("--csv", a.csv.as_deref())], &inputs)?;
+    let outs = prepare_outputs(
+        &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
+        &inputs,
+    )?;
     let run = run_cycle(vehicle, trace, &options)?;
     if let Some(Some(out)) = outs.first() {
         out.write_str(&csv(&run))?;
+    }
+    if let Some(Some(out)) = outs.get(1) {
+        out.write_str(&plot(&run)?)?;
     }
     if let Some(e) = &run.error {
         return Err(Failure {
@@ -53,6 +63,42 @@ pub fn cycle_cmd(a: CycleArgs) -> CliResult {
     } else {
         emit(&human(&run))
     }
+}
+
+fn plot(run: &CycleRun) -> Result<String, Failure> {
+    let series = |f: fn(&evsim::cycle::CycleSample) -> f64| -> Vec<(f64, f64)> {
+        run.samples.iter().map(|s| (s.t, f(s))).collect()
+    };
+    let s = &run.summary;
+    let title = format!(
+        "{} with {}: {:.1} Wh/km, {:.2} % outside the band",
+        s.cycle,
+        s.vehicle,
+        s.wh_per_km,
+        100.0 * s.outside_band
+    );
+    let panels = vec![
+        (
+            "speed",
+            "m/s",
+            vec![
+                ("trace", series(|x| x.v_ref)),
+                ("achieved", series(|x| x.v)),
+            ],
+        ),
+        ("stick angle", "deg", vec![("stick", series(|x| x.theta))]),
+        ("CVT ratio", "-", vec![("ratio", series(|x| x.ratio))]),
+        (
+            "current",
+            "A",
+            vec![
+                ("armature", series(|x| x.i_a)),
+                ("battery (discharging)", series(|x| x.i_b)),
+            ],
+        ),
+        ("state of charge", "-", vec![("SOC", series(|x| x.soc))]),
+    ];
+    evsim::plot::panels_svg(&title, &panels).map_err(super::internal)
 }
 
 fn csv(run: &CycleRun) -> String {
@@ -88,9 +134,9 @@ fn human(run: &CycleRun) -> String {
          consumption              {:.1} Wh/km\n\
          regeneration             {:.1} % of the {:.1} Wh the brakes took from the wheels\n\
          final SOC                {:.4}\n\
-         trace miss               RMS {:.3} m/s, max {:.3} m/s, {:.2} % of the time outside the band (2 mph, 1 s)\n\
+         trace miss               RMS {} m/s, max {} m/s, {:.2} % of the time outside the band (2 mph, 1 s)\n\
          distance                 {:.1} m of the cycle's {:.1} m ({:+.3} %)\n\
-         energy balance           residual {} J ({} relative)\n\
+         energy balance           residual {:.3e} J ({:.2e} relative)\n\
          top motor speed          {:.0} rad/s\n\
          solver                   {} steps, {} restarts, {} events, {} RHS evaluations\n",
         s.cycle,
@@ -104,14 +150,14 @@ fn human(run: &CycleRun) -> String {
         100.0 * s.regen_share,
         s.braking_wh,
         s.final_soc,
-        s.miss_rms,
-        s.miss_max,
+        Short(s.miss_rms),
+        Short(s.miss_max),
         100.0 * s.outside_band,
         s.distance,
         s.cycle_distance,
         100.0 * (s.distance / s.cycle_distance - 1.0),
-        Short(s.balance_residual_j),
-        Short(s.balance_relative),
+        s.balance_residual_j,
+        s.balance_relative,
         s.max_motor_speed,
         st.steps,
         st.restarts,

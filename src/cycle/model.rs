@@ -484,7 +484,7 @@ impl CycleModel {
             let Some(pt) = probe(DriveMode::Ratio { sat: false }) else {
                 return DriveMode::Ratio { sat: true };
             };
-            if !(pt.i_need < d.traction_limit) {
+            if pt.i_need >= d.traction_limit || pt.i_need.is_nan() {
                 return DriveMode::Ratio { sat: true };
             }
             if pt.ratio_free >= p.ratio_max {
