@@ -9,6 +9,8 @@ fn run(cycle: &Trace, solver: SolverKind, rtol: f64) -> CycleRun {
     let options = SimOptions {
         solver,
         rtol,
+        // The charge, the RC voltage and the integrator are small numbers in their units.
+        atol: Some(rtol * 1e-2),
         ..SimOptions::default()
     };
     let r = run_cycle(Vehicle::load("city-ev").unwrap(), cycle.clone(), &options).unwrap();
