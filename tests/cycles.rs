@@ -119,3 +119,16 @@ fn distance_indexed_route_drives_its_distance() {
         r.summary.distance
     );
 }
+
+/// A trace of two rows a billion seconds apart is refused before anything is allocated.
+#[test]
+fn a_huge_span_is_refused_up_front() {
+    let trace = Trace::parse("t [s],speed [m/s]\n0,0\n1e9,0\n", "long.csv", "long").unwrap();
+    let options = SimOptions {
+        max_rows: Some(1_000_000),
+        ..SimOptions::default()
+    };
+    let e = run_cycle(Vehicle::load("city-ev").unwrap(), trace, &options).unwrap_err();
+    assert!(e.is_input_error());
+    assert!(e.to_string().contains("--max-rows"), "{e}");
+}

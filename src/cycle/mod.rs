@@ -209,7 +209,19 @@ pub fn run_cycle(vehicle: Vehicle, trace: Trace, options: &SimOptions) -> Result
     let model = CycleModel::new(vehicle, trace);
     let y0 = model.initial_state();
     let t0 = model.trace().t[0];
-    let expected = ((model.trace().span().1 - t0) / GRID) as usize + 2;
+    let rows = (model.trace().span().1 - t0) / GRID + 2.0;
+    let limit = options.max_rows.unwrap_or(u64::MAX) as f64;
+    if rows > limit {
+        return Err(Error::invalid(
+            "cycle",
+            crate::scenario::sanitize(&model.trace().name),
+            format!(
+                "lasts {} s: {rows:.0} rows on the {GRID} s grid, more than --max-rows {limit}",
+                model.trace().span().1 - t0
+            ),
+        ));
+    }
+    let expected = rows as usize;
     let mut rec = Recorder {
         samples: Vec::with_capacity(expected),
         next_grid: 0,
