@@ -37,9 +37,10 @@ pub fn cycle_cmd(a: CycleArgs) -> CliResult {
     let options = sim_options(&a.solver)?;
     let trace = Trace::load(&a.cycle)?;
     let vehicle = Vehicle::load(&a.vehicle)?;
-    let inputs: Vec<&str> = [a.cycle.as_str(), a.vehicle.as_str()]
+    let inputs: Vec<PathBuf> = [a.cycle.as_str(), a.vehicle.as_str()]
         .into_iter()
         .filter(|s| std::path::Path::new(s).exists())
+        .map(PathBuf::from)
         .collect();
     let outs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
