@@ -150,6 +150,10 @@ pub enum Command {
     /// The built-in scenarios.
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+    /// Drive a standard cycle (udds, hwfet, us06, wltc_3b, or a CSV trace) with the speed
+    /// controller: energy, Wh/km, regeneration, SOC, trace miss, solver work.
+    #[command(allow_negative_numbers = true)]
+    Cycle(super::cycle::CycleArgs),
     /// Run a sweep spec's variants in parallel into one results table (Parquet, CSV).
     #[command(allow_negative_numbers = true)]
     Sweep(super::sweep::SweepArgs),

@@ -8,6 +8,7 @@
 
 pub mod args;
 mod compare;
+pub mod cycle;
 mod input;
 pub mod output;
 pub mod sensitivity;
@@ -64,6 +65,7 @@ pub fn run(command: Command) -> CliResult {
         Command::Compare(a) => compare::compare_cmd(a),
         Command::DeltaStudy(a) => delta_cmd(a),
         Command::Sensitivity(a) => sensitivity::run(a),
+        Command::Cycle(a) => cycle::cycle_cmd(a),
         Command::Sweep(a) => sweep::sweep_cmd(a),
         Command::Merge(a) => sweep::merge_cmd(a),
         Command::Scenario(ScenarioCommand::List) => {
