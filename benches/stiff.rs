@@ -196,7 +196,7 @@ fn errors(run: &Simulation, reference: &Simulation) -> (f64, f64) {
     let (a, b) = (run.last().unwrap().state, reference.last().unwrap().state);
     let books = a
         .iter()
-        .zip(&b)
+        .zip(b.iter())
         .map(|(x, r)| (x - r).abs() / r.abs().max(f64::MIN_POSITIVE))
         .fold(0.0, f64::max);
     (grid, books)

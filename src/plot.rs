@@ -727,6 +727,7 @@ impl Figure for LogLog<'_> {
 /// A tornado chart of a run's normalised sensitivities `p/Y · dY/dp`: a panel per result,
 /// the parameters' bars ranked by size, the largest on top (positive to the right).
 pub fn tornado_svg(title: &str, sensitivities: &crate::sim::Sensitivities) -> Result<String> {
+    register_font();
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (1400, 1250)).into_drawing_area();
@@ -825,6 +826,7 @@ pub type SeriesPanel<'a> = (&'a str, &'a str, Vec<(&'a str, Vec<(f64, f64)>)>);
 /// Panels of time series in one column (a drive cycle's trace and achieved speed, stick,
 /// current, SOC), series overlaid with a legend, as SVG text.
 pub fn panels_svg(title: &str, panels: &[SeriesPanel<'_>]) -> Result<String> {
+    register_font();
     let mut svg = String::new();
     {
         let height = 60 + 260 * panels.len() as u32;

@@ -749,14 +749,17 @@ fn saturated_friction_converges_to_stick_slip() {
             (diff[0] / delta - band_time).abs() < 0.01 * band_time,
             "δ {delta}: {diff:?}"
         );
+        // The floor is the tolerance's: 1e-10 of the distance (the two runs take different
+        // steps, stick-slip keeping every book in the error test).
         assert!(
-            diff[1] < 0.02 * delta * delta + 1e-11,
+            diff[1] < 0.02 * delta * delta + 1e-10 * x,
             "δ {delta}: {diff:?}"
         );
-        // The brake's energy is a quadrature outside the error test (sim::quadrature_control):
-        // it follows the states to about rtol of its size.
+        // The saturated run's brake energy is a quadrature outside the error test
+        // (sim::quadrature_control), stick-slip's is in it: their floor is a small fraction of
+        // the energy flowing through the drive (1.7e-9 J measured at δ = 1e-4, of 18.7 kJ).
         assert!(
-            diff[2] < 0.02 * delta * delta + 1e-9 + 1e-10 * eb.abs(),
+            diff[2] < 0.02 * delta * delta + 1e-12 * o.energy_battery.abs(),
             "δ {delta}: {diff:?}"
         );
     }

@@ -205,7 +205,14 @@ pub fn band(trace: &Trace, t: f64) -> (f64, f64) {
 
 /// Drive `trace` with `vehicle` under `options` (solver, tolerances, budgets).
 pub fn run_cycle(vehicle: Vehicle, trace: Trace, options: &SimOptions) -> Result<CycleRun> {
-    let config = options.validate()?;
+    // Every book of a cycle is a figure the report reads (energies, Wh/km, the balance), so
+    // every one is in the error test with the states' atol.
+    let atol = options.atol.unwrap_or(options.rtol);
+    let config = options
+        .validate()?
+        .with_quadratures(crate::ode::QuadratureControl::On(
+            crate::ode::AbsTol::Scalar(atol),
+        ));
     let model = CycleModel::new(vehicle, trace);
     let y0 = model.initial_state();
     let t0 = model.trace().t[0];
