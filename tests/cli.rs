@@ -655,3 +655,23 @@ fn sensitivity_bad_input_is_one_line_and_exit_2() {
     ]);
     assert_input_error(&o, "missing");
 }
+
+/// The cycle's and the sensitivities' figures are SVG only: a .png is refused before any
+/// run, and nothing is written.
+#[test]
+fn svg_only_figures_refuse_png() {
+    let dir = tempfile::tempdir().unwrap();
+    let png = dir.path().join("f.png");
+    let png = png.to_str().unwrap();
+    let cycle = ["cycle", "--cycle", "udds", "--plot", png];
+    let sensitivity = ["sensitivity", "--params", "mass", "--plot", png];
+    let mut runs = vec![&cycle[..]];
+    if cfg!(feature = "sundials") {
+        runs.push(&sensitivity[..]);
+    }
+    for args in runs {
+        let o = evsim(args);
+        assert_input_error(&o, "SVG only");
+        assert!(!std::path::Path::new(png).exists());
+    }
+}

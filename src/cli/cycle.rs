@@ -46,6 +46,7 @@ pub fn cycle_cmd(a: CycleArgs) -> CliResult {
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &inputs,
     )?;
+    super::svg_only(a.plot.as_deref())?;
     let run = run_cycle(vehicle, trace, &options)?;
     if let Some(Some(out)) = outs.first() {
         out.write_bytes(csv(&run).as_bytes())?;
@@ -135,7 +136,7 @@ fn human(run: &CycleRun) -> String {
          consumption              {:.1} Wh/km\n\
          regeneration             {:.1} % of the {:.1} Wh the brakes took from the wheels\n\
          final SOC                {:.4}\n\
-         trace miss               RMS {} m/s, max {} m/s, {:.2} % of the time outside the band (2 mph, 1 s)\n\
+         trace miss               RMS {:.2e} m/s, max {:.2e} m/s, {:.2} % of the time outside the band (2 mph, 1 s)\n\
          distance                 {:.1} m of the cycle's {:.1} m ({:+.3} %)\n\
          energy balance           residual {:.3e} J ({:.2e} relative)\n\
          top motor speed          {:.0} rad/s\n\
@@ -151,8 +152,8 @@ fn human(run: &CycleRun) -> String {
         100.0 * s.regen_share,
         s.braking_wh,
         s.final_soc,
-        Short(s.miss_rms),
-        Short(s.miss_max),
+        s.miss_rms,
+        s.miss_max,
         100.0 * s.outside_band,
         s.distance,
         s.cycle_distance,

@@ -248,6 +248,17 @@ pub(crate) fn plot_format(path: Option<&Path>) -> Result<Option<evsim::plot::For
     .transpose()
 }
 
+/// `--plot` of a figure drawn as SVG only (the cycle's panels, the tornado chart).
+pub(crate) fn svg_only(path: Option<&Path>) -> Result<(), Failure> {
+    match (plot_format(path)?, path) {
+        (Some(evsim::plot::Format::Png), Some(p)) => Err(Failure::input(format!(
+            "--plot {}: this figure is drawn as SVG only; name the file .svg",
+            p.display()
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// The panels of `--plot-vars` (default: the case study's nine).
 pub(crate) fn plot_panels(names: Option<&[String]>) -> Result<Vec<evsim::plot::Panel>, Failure> {
     match names {
@@ -275,7 +286,7 @@ fn run_title(loaded: &Loaded, options: &SimOptions) -> String {
     format!(
         "evsim: scenario '{}'\n{}",
         loaded.described(),
-        evsim::plot::solver_description(options)
+        evsim::plot::solver_description(&options.resolved(&loaded.scenario))
     )
 }
 

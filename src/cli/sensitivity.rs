@@ -83,6 +83,7 @@ pub fn run(a: SensitivityArgs) -> CliResult {
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &loaded.inputs,
     )?;
+    super::svg_only(a.plot.as_deref())?;
     let s = sensitivities(scenario, &options, &names)?;
     if let Some(out) = &outputs[0] {
         out.write(|w| write_csv(&s, a.trajectory, w))?;

@@ -15,7 +15,7 @@ pub use vehicle::{Vehicle, city_ev};
 use crate::error::{Error, Result};
 use crate::ode::observer::{EventView, Observer, PointView, StepView};
 use crate::ode::{SolverError, Stats};
-use crate::sim::{SimOptions, integrate};
+use crate::sim::{SimOptions, SolverKind, integrate};
 
 /// The EPA's speed tolerance, m/s (2 mph).
 pub const BAND_SPEED: f64 = 0.894_08;
@@ -291,7 +291,11 @@ fn summarize(
     CycleSummary {
         cycle: trace.name.clone(),
         vehicle: v.name.clone(),
-        solver: options.solver.to_string(),
+        solver: match options.solver {
+            // As SimOptions::validate resolves it: a cycle always meets the brake band.
+            SolverKind::Auto => format!("{} (auto)", SolverKind::auto_choice(options.rtol, true)),
+            kind => kind.to_string(),
+        },
         rtol: options.rtol,
         energy_out_wh: b(Book::OcvOut) * wh,
         energy_regen_wh: b(Book::OcvIn) * wh,
