@@ -11,6 +11,7 @@ SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 # The vendored SUNDIALS build has its own target directory, so the two builds do not
 # invalidate each other's artefacts.
 VENDORED_TARGET ?= target/vendored
+VENDORED_FEATURES := --no-default-features --features sundials-vendored,cli
 # Debian's packages for the CVODE backend: SUNDIALS' headers and libraries, libclang for
 # bindgen, cmake for the vendored SUNDIALS 7 build, valgrind for the memcheck.
 DEB_PACKAGES := libsundials-dev libclang-dev cmake valgrind
@@ -39,9 +40,11 @@ test-default:
 	$(CARGO) test --release
 
 # SUNDIALS 7.1.1 from the source sundials-sys vendors, built with cmake and linked statically.
+# Without the sweep feature: sweeps reach SUNDIALS only through simulate, which this run tests,
+# and arrow/parquet would be built a second time (the system run tests sweeps).
 test-vendored:
 	@echo "== test run: vendored SUNDIALS 7.1.1"
-	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) test --release --features sundials-vendored
+	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) test --release $(VENDORED_FEATURES)
 
 # The fallback build: no SUNDIALS (the native backends only), with the command line; and the
 # lean library (no clap, indicatif or plotters) checked to build and to pull none of them.
@@ -58,7 +61,7 @@ bench-build:
 # clippy on the three builds (not part of `make test`: it compiles everything once more).
 lint: deps
 	$(CARGO) clippy --release --all-targets -- -D warnings
-	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) clippy --release --all-targets --features sundials-vendored -- -D warnings
+	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) clippy --release --all-targets $(VENDORED_FEATURES) -- -D warnings
 	$(CARGO) clippy --release --all-targets --no-default-features --features cli -- -D warnings
 	$(CARGO) clippy --release --lib --no-default-features -- -D warnings
 
@@ -77,7 +80,7 @@ test-peers: deps
 memcheck: deps memcheck-run
 
 memcheck-run:
-	VENDORED_TARGET=$(VENDORED_TARGET) scripts/memcheck.sh
+	VENDORED_TARGET=$(VENDORED_TARGET) VENDORED_FEATURES="$(VENDORED_FEATURES)" scripts/memcheck.sh
 
 # docs/ANALYSIS.md and docs/figures/ from evsim's own runs; the check fails if they drifted.
 analysis: deps

@@ -73,7 +73,7 @@ mkdir -p "$logdir/system" "$logdir/vendored"
 for version in $versions; do
   case $version in
     system)   memcheck_build system "$system_target" ;;
-    vendored) memcheck_build vendored "$vendored_target" --features sundials-vendored ;;
+    vendored) memcheck_build vendored "$vendored_target" ${VENDORED_FEATURES:---features sundials-vendored} ;;
     *) echo "memcheck: unknown version '$version' (system or vendored)" >&2; exit 2 ;;
   esac
 done
