@@ -32,7 +32,7 @@ run: deps
 	$(CARGO) run --release --quiet -- simulate --csv $(OUT)/seed.csv --plot $(OUT)/seed.svg
 	@echo "Wrote $(OUT)/seed.csv and $(OUT)/seed.svg"
 
-test: deps test-default test-vendored test-no-sundials bench-build memcheck-run analysis-check
+test: deps test-default test-vendored test-no-sundials bench-build memcheck-run analysis-check test-slurm
 
 # Each run announces itself with a "== test run:" line, which .ci/run totals by.
 test-default:
@@ -93,4 +93,5 @@ analysis-check:
 # 4-task job array through scripts/slurm-sweep.sh; the merge must equal the unsharded sweep,
 # and pyarrow (in a venv) must read the Parquet back equal to the CSV. Needs root.
 test-slurm: deps
+	@echo "== test run: slurm"
 	scripts/test-slurm.sh
