@@ -2,7 +2,8 @@
 #   make run   - the main job: the default drive, its summary, CSV and plots in out/
 #   make test  - the whole test suite against the system SUNDIALS (Debian's 6.4.1), against
 #                the SUNDIALS 7.1.1 that sundials-sys vendors, and without SUNDIALS; the
-#                benches compiled, valgrind on both SUNDIALS versions, the analysis check
+#                benches compiled, valgrind on both SUNDIALS versions, the analysis check,
+#                sweeps through a one-node Slurm cluster
 # Both install the Debian packages they need first (make deps).
 
 CARGO ?= cargo
