@@ -646,14 +646,15 @@ fn sensitivity_bad_input_is_one_line_and_exit_2() {
         let o = evsim(&["sensitivity", "--scenario", "realistic"]);
         assert_input_error(&o, "road load");
     }
-    // The output files are checked before the run.
+    // The output files are checked before the run (without SUNDIALS the command is refused
+    // first, for want of CVODES, which the loop above checks).
     let dir = tempfile::tempdir().unwrap();
     let o = evsim(&[
         "sensitivity",
         "--plot",
         dir.path().join("missing/s.svg").to_str().unwrap(),
     ]);
-    assert_input_error(&o, "missing");
+    assert_input_error(&o, if sundials { "missing" } else { "not in this build" });
 }
 
 /// The cycle's and the sensitivities' figures are SVG only: a .png is refused before any
