@@ -1,7 +1,8 @@
 # The two entry points of the README, plus the checks they build on.
 #   make run   - the main job: the default drive, its summary, CSV and plots in out/
-#   make test  - the whole test suite against the system SUNDIALS (Debian's 6.4.1), against
-#                the SUNDIALS 7.1.1 that sundials-sys vendors, and without SUNDIALS; the
+#   make test  - the whole test suite against the system SUNDIALS (Debian's 6.4.1) and
+#                without SUNDIALS, every test that reaches SUNDIALS against the 7.1.1 that
+#                sundials-sys vendors; the
 #                benches compiled, valgrind on both SUNDIALS versions, the analysis check,
 #                sweeps through a one-node Slurm cluster
 # Both install the Debian packages they need first (make deps).
@@ -9,9 +10,10 @@
 CARGO ?= cargo
 OUT   ?= out
 SUDO  := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
-# The vendored SUNDIALS build has its own target directory, so the two builds do not
-# invalidate each other's artefacts.
-VENDORED_TARGET ?= target/vendored
+# The three test builds share one target directory: Cargo keys every artefact by its
+# features, so they do not invalidate each other, and the dependencies (resolved to the same
+# features everywhere, see Cargo.toml) are compiled once.
+VENDORED_TARGET ?= target
 VENDORED_FEATURES := --no-default-features --features sundials-vendored,cli
 # Debian's packages for the CVODE backend: SUNDIALS' headers and libraries, libclang for
 # bindgen, cmake for the vendored SUNDIALS 7 build, valgrind for the memcheck.
@@ -40,12 +42,18 @@ test-default:
 	@echo "== test run: system SUNDIALS ($$(sed -n 's/^#define SUNDIALS_VERSION "\(.*\)"/\1/p' /usr/include/sundials/sundials_config.h))"
 	$(CARGO) test --release
 
-# SUNDIALS 7.1.1 from the source sundials-sys vendors, built with cmake and linked statically.
-# Without the sweep feature: sweeps reach SUNDIALS only through simulate, which this run tests,
-# and arrow/parquet would be built a second time (the system run tests sweeps).
+# SUNDIALS 7.1.1 from the source sundials-sys vendors, built with cmake and linked statically:
+# the unit tests, the doctests and every test file that runs CVODE or CVODES (the wrapper, the
+# SUNDIALS examples, quadratures, sensitivities, the model, the variants, cycles, the CLI).
+# The files that never reach SUNDIALS (native backends, plots, sweeps, input handling) run in
+# the other two builds; running them here would only compile them a third time.
+VENDORED_TESTS := --lib --bins --test architecture --test cli --test cvode_errors \
+	--test cvode_features --test cvodes --test cycles --test integrators --test model_validation \
+	--test quadratures --test reliability --test sensitivities --test sundials_examples --test variants
 test-vendored:
 	@echo "== test run: vendored SUNDIALS 7.1.1"
-	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) test --release $(VENDORED_FEATURES)
+	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) test --release $(VENDORED_FEATURES) $(VENDORED_TESTS)
+	CARGO_TARGET_DIR=$(VENDORED_TARGET) $(CARGO) test --release $(VENDORED_FEATURES) --doc
 
 # The fallback build: no SUNDIALS (the native backends only), with the command line; and the
 # lean library (no clap, indicatif or plotters) checked to build and to pull none of them.

@@ -3,14 +3,14 @@
 # example ports and the CVODE test binaries (wrapper error paths, panics through callbacks,
 # drops mid-run, every solver option, quadratures and sensitivities), once against the system
 # SUNDIALS (6.4.1 on Debian 12) and once against the SUNDIALS 7.1.1 that sundials-sys vendors
-# (built in $VENDORED_TARGET, default target/vendored). Pass `system` or `vendored` to run only
+# (built in $VENDORED_TARGET, default target, beside the system build). Pass `system` or `vendored` to run only
 # one. Passes when every run reports "definitely lost: 0 bytes" and no invalid read or write.
 # Takes a few minutes on a 2-core machine (the release builds included when cached).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 command -v valgrind >/dev/null || { echo "memcheck: valgrind is not installed (apt-get install valgrind)" >&2; exit 2; }
 system_target=${CARGO_TARGET_DIR:-target}
-vendored_target=${VENDORED_TARGET:-target/vendored}
+vendored_target=${VENDORED_TARGET:-target}
 versions=${1:-system vendored}
 
 logdir=$(mktemp -d)
@@ -42,10 +42,13 @@ memcheck_build() {
   echo "memcheck: $label SUNDIALS"
   CARGO_TARGET_DIR=$target cargo build --release --quiet "$@" --bin evsim \
     --example cv_roberts_dns --example cv_direct_demo_ls --example cv_adv_diff_bnd
-  CARGO_TARGET_DIR=$target cargo test --release --quiet "$@" --no-run \
-    --test cvode_errors --test cvode_features --test integrators --test cvodes 2>/dev/null
-  # The test binaries cargo just built (newest of each name).
-  test_bin() { ls -t "$bin"/deps/"$1"-* | grep -v '\.d$' | head -n 1; }
+  # The test binaries of this build, as cargo names them (the builds share a target
+  # directory, so the newest file of a name may be the other build's).
+  local bins
+  bins=$(CARGO_TARGET_DIR=$target cargo test --release --quiet "$@" --no-run --message-format=json \
+    --test cvode_errors --test cvode_features --test integrators --test cvodes 2>/dev/null \
+    | grep -o '"executable":"[^"]*"' | cut -d'"' -f4)
+  test_bin() { echo "$bins" | grep "/$1-" | head -n 1; }
 
   # CVODE named: the default (auto) picks a native backend, and the C resources are the point.
   check "$label/simulate-seed"      0 "$bin/evsim" simulate --scenario seed --solver cvode --csv "$logdir/seed.csv"

@@ -611,6 +611,8 @@ mod with_the_feature {
             ),
             ("[set]\nparameters.mas = 1.0\n", "parameters.mas"),
             ("scenario = \"nowhere.toml\"\n", "nowhere.toml"),
+            // The command line's naming rule: a bare name is a built-in, never a file.
+            ("scenario = \"s0\"\n", "'s0'"),
             ("colour = 1\n", "colour"),
             (
                 "[[axis]]\nkey = \"parameters.mass\"\nlinear = { from = 1.0, to = 2.0, count = 100000 }\n[[axis]]\nkey = \"parameters.delta\"\nlinear = { from = 1.0, to = 2.0, count = 100000 }\n",

@@ -6,7 +6,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use crate::error::Error;
-use crate::scenario::Scenario;
+use crate::scenario::{Scenario, is_file_name};
 use crate::scenario_keys::{self, KeyKind, ScenarioForm};
 use crate::sim::SimOptions;
 
@@ -161,15 +161,12 @@ impl Plan {
         };
         let file: SpecFile = toml::from_str(text).map_err(|e| spec_error(one_line(&e)))?;
 
-        let base = match Scenario::builtin(&file.scenario) {
-            Some(s) => s,
-            None => {
-                let path = dir.join(&file.scenario);
-                if !path.exists() {
-                    return Err(Error::UnknownScenario(path.display().to_string()).into());
-                }
-                Scenario::from_file(&path)?
-            }
+        // The command line's naming rule: a name with a `/` or ending in `.toml` is a file
+        // (relative to the spec), anything else a built-in.
+        let base = if is_file_name(&file.scenario) {
+            Scenario::from_file(&dir.join(&file.scenario))?
+        } else {
+            Scenario::load(&file.scenario)?
         };
         let mut fixed = Vec::new();
         flatten("", &file.set, &mut fixed);
