@@ -762,6 +762,10 @@ pub struct RelativeErrors {
     pub v: f64,
     /// Of the distance.
     pub x: f64,
+    /// Of the charge drawn (not in `max`).
+    pub charge_drawn: f64,
+    /// Of the charge regenerated (not in `max`).
+    pub charge_regenerated: f64,
 }
 
 /// A point of `evsim study --json`.
@@ -832,6 +836,8 @@ impl StudyJson {
                         net_charge_drawn: p.error_charge,
                         v: p.error_speed,
                         x: p.error_distance,
+                        charge_drawn: p.error_drawn,
+                        charge_regenerated: p.error_regenerated,
                     },
                     stats: StatsJson {
                         steps: p.steps,

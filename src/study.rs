@@ -4,7 +4,10 @@
 //! and the segment boundaries), of three relative errors against a reference run:
 //! net charge drawn `q1 − q10`, speed and distance, each divided by the largest magnitude
 //! that quantity reaches in the reference. It measures what a user reads, in the units in
-//! which they read it.
+//! which they read it. The charge books (drawn and regenerated) are reported beside it, each
+//! relative to its own largest value, and kept out of the maximum: they follow the net
+//! charge (their runs between crossings of i = 0 are its changes), and a drive that barely
+//! regenerates would otherwise measure a tiny book against itself.
 //!
 //! **The reference** is computed once, at a far tighter tolerance (1e-13 by default), with
 //! the *other* backend where the build has both, so that neither backend is judged against
@@ -233,6 +236,10 @@ pub struct StudyPoint {
     pub error_speed: f64,
     /// Relative error of the distance.
     pub error_distance: f64,
+    /// Relative error of the charge drawn (not in [`StudyPoint::error`]).
+    pub error_drawn: f64,
+    /// Relative error of the charge regenerated (not in [`StudyPoint::error`]).
+    pub error_regenerated: f64,
     /// Internal steps.
     pub steps: u64,
     /// Right-hand-side evaluations, every one (CVODE's difference quotients included).
@@ -262,6 +269,29 @@ pub struct Study {
 
 /// Relative errors (charge, speed, distance) of `run` against `reference` on their shared rows.
 pub fn errors_against(run: &Simulation, reference: &Simulation) -> Result<[f64; 3]> {
+    relative_errors(
+        run,
+        reference,
+        [|o| o.net_charge_drawn, |o| o.speed, |o| o.distance],
+    )
+}
+
+/// Relative errors of the charge books (drawn, regenerated) of `run` against `reference` on
+/// their shared rows, each against its own largest value in the reference.
+pub fn book_errors_against(run: &Simulation, reference: &Simulation) -> Result<[f64; 2]> {
+    relative_errors(
+        run,
+        reference,
+        [|o| o.charge_drawn, |o| o.charge_regenerated],
+    )
+}
+
+/// Largest |Δ| / max|ref| of each quantity `get` reads, over the shared rows.
+fn relative_errors<const N: usize>(
+    run: &Simulation,
+    reference: &Simulation,
+    get: [fn(&crate::model::Outputs) -> f64; N],
+) -> Result<[f64; N]> {
     let rows: Vec<_> = run.shared_rows().collect();
     let refs: Vec<_> = reference.shared_rows().collect();
     if rows.len() != refs.len() {
@@ -271,9 +301,7 @@ pub fn errors_against(run: &Simulation, reference: &Simulation) -> Result<[f64; 
             refs.len()
         )));
     }
-    let get: [fn(&crate::model::Outputs) -> f64; 3] =
-        [|o| o.net_charge_drawn, |o| o.speed, |o| o.distance];
-    let mut out = [0.0; 3];
+    let mut out = [0.0; N];
     for (k, g) in get.iter().enumerate() {
         let scale = refs
             .iter()
@@ -339,6 +367,7 @@ pub fn run_study(
             let point = match repeated.last {
                 Ok(run) => {
                     let e = errors_against(&run, &reference)?;
+                    let books = book_errors_against(&run, &reference)?;
                     StudyPoint {
                         solver,
                         rtol,
@@ -346,6 +375,8 @@ pub fn run_study(
                         error_charge: e[0],
                         error_speed: e[1],
                         error_distance: e[2],
+                        error_drawn: books[0],
+                        error_regenerated: books[1],
                         steps: run.stats.steps,
                         rhs_evals: run.stats.rhs_evals,
                         jac_evals: run.stats.jac_evals,
@@ -361,6 +392,8 @@ pub fn run_study(
                     error_charge: f64::NAN,
                     error_speed: f64::NAN,
                     error_distance: f64::NAN,
+                    error_drawn: f64::NAN,
+                    error_regenerated: f64::NAN,
                     steps: 0,
                     rhs_evals: 0,
                     jac_evals: 0,
@@ -387,7 +420,7 @@ impl Study {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "work-precision on '{}': error = max over the output grid of |Δ| / max|ref| for net charge drawn, speed and distance",
+            "work-precision on '{}': error = max over the output grid of |Δ| / max|ref| for net charge drawn, speed and distance (drawn, regen: the charge books, not in the max)",
             self.scenario
         );
         let _ = writeln!(
@@ -397,13 +430,15 @@ impl Study {
         );
         let _ = writeln!(
             s,
-            "{:<7} {:>8} {:>10} {:>10} {:>10} {:>10} {:>8} {:>9} {:>6} {:>12} {:>5}",
+            "{:<7} {:>8} {:>10} {:>10} {:>10} {:>10} {:>10} {:>10} {:>8} {:>9} {:>6} {:>12} {:>5}",
             "solver",
             "rtol",
             "error",
             "charge",
             "speed",
             "distance",
+            "drawn",
+            "regen",
             "steps",
             "rhs",
             "jac",
@@ -422,13 +457,15 @@ impl Study {
             }
             let _ = writeln!(
                 s,
-                "{:<7} {:>8.1e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8} {:>9} {:>6} {:>12.3} {:>5}",
+                "{:<7} {:>8.1e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8} {:>9} {:>6} {:>12.3} {:>5}",
                 p.solver.to_string(),
                 p.rtol,
                 p.error,
                 p.error_charge,
                 p.error_speed,
                 p.error_distance,
+                p.error_drawn,
+                p.error_regenerated,
                 p.steps,
                 p.rhs_evals,
                 p.jac_evals,
@@ -483,6 +520,8 @@ impl Study {
             "median_seconds",
             "failure",
             "runs",
+            "error_drawn",
+            "error_regenerated",
         ])?;
         for p in &self.points {
             w.write_record([
@@ -498,6 +537,8 @@ impl Study {
                 format!("{}", p.median_seconds),
                 p.failure.clone().unwrap_or_default(),
                 p.runs.to_string(),
+                format!("{}", p.error_drawn),
+                format!("{}", p.error_regenerated),
             ])?;
         }
         w.flush()?;

@@ -345,3 +345,42 @@ fn bad_requests_are_errors_and_the_ranking_is_by_size() {
             .all(|x| x.value == 0.0)
     );
 }
+
+/// Issue 14's minimal case for the charge books: the current changes sign inside segments, at
+/// times that move with every parameter. The books' sensitivities are sums of the net
+/// charge's over the runs between the crossings (`i = 0` there, so a moving crossing adds no
+/// term); if the crossings needed more, the books' sensitivities would miss it.
+#[test]
+fn charge_book_sensitivities_across_current_reversals() {
+    let scenario = Scenario::from_toml_str(
+        "name = \"books-minimal\"\n[profile]\npoints = [[0.0, -24.26], [3.204, 1.03], [11.957, -9.58]]\n",
+    )
+    .unwrap();
+    let sim = run(&scenario, 1e-10);
+    let reversals = sim
+        .events
+        .iter()
+        .filter(|e| {
+            matches!(
+                e.kind,
+                EventKind::RegenerationStart | EventKind::RegenerationEnd
+            )
+        })
+        .count();
+    assert!(reversals >= 2, "{:?}", sim.events);
+    let s = sensitivities(
+        &scenario,
+        &SimOptions::new(SolverKind::Cvode, 1e-10),
+        &PARAMETER_NAMES,
+    )
+    .unwrap();
+    for output in ["charge_drawn", "charge_regenerated"] {
+        let moved = PARAMETER_NAMES
+            .iter()
+            .filter(|p| s.get(output, p).unwrap().normalized.is_some_and(|n| n.abs() > 1e-2))
+            .count();
+        assert!(moved >= 4, "{output}: only {moved} parameters matter");
+    }
+    let compared = check_against_finite_differences(&scenario, 1e-12);
+    assert!(compared >= 40, "{compared}");
+}

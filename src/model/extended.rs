@@ -676,6 +676,7 @@ impl EvModel {
                     | RootKind::CurrentRegen
                     | RootKind::ReleaseForward
                     | RootKind::ReleaseBackward
+                    | RootKind::BatteryCurrent
             )
         });
         let pt = if needs_point {
@@ -704,6 +705,7 @@ impl EvModel {
                 RootKind::WheelStop => y[MOMENTUM] * self.inv.mass_tire_radius,
                 RootKind::ReleaseForward => at(|p| p.t_drive) - self.dry_torque(),
                 RootKind::ReleaseBackward => at(|p| p.t_drive) + self.dry_torque(),
+                RootKind::BatteryCurrent => at(|p| p.i_b),
             };
         }
         Ok(())
@@ -754,8 +756,8 @@ impl EvModel {
             wheel_torque: (p.torque_constant * pt.i_a - p.viscous_friction * pt.omega_m) / pt.ratio,
             brake_torque: pt.brake,
             net_charge_drawn: y[NET_CHARGE],
-            charge_drawn: y[l.drawn],
-            charge_regenerated: y[l.regenerated],
+            charge_drawn: self.charge_books(y).0,
+            charge_regenerated: self.charge_books(y).1,
             kinetic_energy: y[MOMENTUM] * y[MOMENTUM] / (2.0 * p.mass),
             energy_resistance: y[l.e_resistance],
             energy_friction: y[l.e_motor_friction] + y[l.e_wheel_friction],

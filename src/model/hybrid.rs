@@ -3,7 +3,9 @@
 //! segment the elements add modes of their own — the controller at or below its current
 //! limits, the wheel sliding or stuck — and the active root functions are a list the model
 //! rebuilds whenever a mode changes (on entering a piece and at every event), each with its
-//! direction and its meaning for the event log. Every crossing restarts the integration.
+//! direction and its meaning for the event log. Every crossing restarts the integration but
+//! the battery current's: where `i_b` changes sign only the charge books switch branch
+//! ([`ChargeBooks`]), and the integration goes on.
 //!
 //! | root function | active | crossing | logged as |
 //! |---|---|---|---|
@@ -13,12 +15,13 @@
 //! | i_u + I_r | connected, below the regenerative limit / at it | falling / rising | `current-limit-entry` / `-exit` |
 //! | ω_w | stick–slip, sliding forward / backward | falling / rising | `wheel-stuck` or `wheel-reversed` |
 //! | T_drive ∓ T_dry | stick–slip, stuck | rising / falling | `wheel-released` |
+//! | i_b | battery connected | falling / rising | `regeneration-start` / `-end` (no restart) |
 
 use serde::Serialize;
 
 use super::brakes::{BrakeFriction, Sense, WheelMode};
 use super::limits::LimitMode;
-use super::{Boundary, EvModel, MOMENTUM};
+use super::{Boundary, EvModel, MOMENTUM, NET_CHARGE};
 use crate::ode::events::Event;
 use crate::ode::{Direction, EventAction, HybridSystem};
 
@@ -48,6 +51,10 @@ pub enum EventKind {
     WheelReversed,
     /// The static test fails while stuck: the wheel slides (edge +1 forward, −1 backward).
     WheelReleased,
+    /// The battery current falls through 0: the battery starts charging.
+    RegenerationStart,
+    /// The battery current rises through 0: the battery stops charging.
+    RegenerationEnd,
 }
 
 impl std::fmt::Display for EventKind {
@@ -64,6 +71,8 @@ impl std::fmt::Display for EventKind {
             EventKind::WheelStuck => "wheel-stuck",
             EventKind::WheelReversed => "wheel-reversed",
             EventKind::WheelReleased => "wheel-released",
+            EventKind::RegenerationStart => "regeneration-start",
+            EventKind::RegenerationEnd => "regeneration-end",
         })
     }
 }
@@ -117,6 +126,51 @@ pub enum RootKind {
     ReleaseForward,
     /// T_drive + T_dry.
     ReleaseBackward,
+    /// The battery current i_b (the armature current i without elements).
+    BatteryCurrent,
+}
+
+/// Charge drawn `∫ max(i_b, 0) dt` and regenerated `∫ max(−i_b, 0) dt`, summed exactly run by
+/// run: between two crossings of `i_b = 0` the current has one sign, so each run adds the
+/// change of the net charge `Q = q1 − q10` (a state, `∫ i_b dt`) to one book. The books are
+/// closed at every crossing (located as an event, with `Q` from the integrator's dense
+/// output), at every other event and at every piece boundary; in between, the open run is
+/// `Q(t) − Q(mark)`. So the books converge like the net charge does, and
+/// `drawn − regenerated = Q` to rounding, with no quadrature of the kinked `max(±i_b, 0)`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ChargeBooks {
+    /// Charge drawn up to the mark, C.
+    pub drawn: f64,
+    /// Charge regenerated up to the mark, C.
+    pub regenerated: f64,
+    /// The net charge at the mark (the latest close), C.
+    pub mark: f64,
+}
+
+impl ChargeBooks {
+    /// Books that start at these values, with the net charge `net`.
+    pub fn starting(net: f64, drawn: f64, regenerated: f64) -> Self {
+        ChargeBooks {
+            drawn,
+            regenerated,
+            mark: net,
+        }
+    }
+
+    /// Charge drawn and regenerated where the net charge is `net`, inside the open run.
+    pub fn at(&self, net: f64) -> (f64, f64) {
+        let run = net - self.mark;
+        (
+            self.drawn + run.max(0.0),
+            self.regenerated + (-run).max(0.0),
+        )
+    }
+
+    /// Close the open run where the net charge is `net` (a crossing, an event, a boundary).
+    pub fn close(&mut self, net: f64) {
+        let (drawn, regenerated) = self.at(net);
+        *self = ChargeBooks::starting(net, drawn, regenerated);
+    }
 }
 
 /// An active root function and the crossings that count.
@@ -164,7 +218,37 @@ impl EvModel {
             },
             RootKind::ReleaseForward => (EventKind::WheelReleased, Some(BandEdge::Upper)),
             RootKind::ReleaseBackward => (EventKind::WheelReleased, Some(BandEdge::Lower)),
+            RootKind::BatteryCurrent if rising => (EventKind::RegenerationEnd, None),
+            RootKind::BatteryCurrent => (EventKind::RegenerationStart, None),
         }
+    }
+
+    /// Charge drawn and regenerated at a point of the current piece with the state `y`
+    /// (states, then quadratures): the books closed so far and the open run
+    /// ([`ChargeBooks`]).
+    pub fn charge_books(&self, y: &[f64]) -> (f64, f64) {
+        self.books.at(y[NET_CHARGE])
+    }
+
+    /// Write the charge books at `y` into its drawn and regenerated entries. The integrator's
+    /// own values there are plain quadratures of `max(±i_b, 0)`, which converge no faster
+    /// than the kinks allow; every sample and every output of a simulation is filled this way.
+    pub fn fill_charge_books(&self, y: &mut [f64]) {
+        let (drawn, regenerated) = self.charge_books(y);
+        let l = &self.layout;
+        if y.len() > l.regenerated {
+            y[l.drawn] = drawn;
+            y[l.regenerated] = regenerated;
+        }
+    }
+
+    /// Whether every crossing of `events` is of the battery current (which restarts nothing).
+    fn only_current_crossings(&self, events: &[Event]) -> bool {
+        events.iter().all(|e| {
+            self.roots
+                .get(e.index)
+                .is_some_and(|r| r.kind == RootKind::BatteryCurrent)
+        })
     }
 
     /// What starts segment `k`: a breakpoint of the profile or a zero crossing of θ.
@@ -253,6 +337,10 @@ impl EvModel {
                 push(roots, RootKind::ReleaseBackward, Decreasing);
             }
         }
+        // Last, so the other functions keep their indices.
+        if self.mode.battery_connected {
+            push(roots, RootKind::BatteryCurrent, Either);
+        }
     }
 }
 
@@ -271,6 +359,12 @@ impl HybridSystem for EvModel {
     }
 
     fn enter_piece(&mut self, k: usize, y: &[f64]) {
+        if k == 0 {
+            let l = &self.layout;
+            self.books = ChargeBooks::starting(y[NET_CHARGE], y[l.drawn], y[l.regenerated]);
+        } else {
+            self.books.close(y[NET_CHARGE]);
+        }
         let segment = self.segments[k];
         self.set_segment(&segment);
         self.decide_modes(segment.t0, y);
@@ -280,10 +374,16 @@ impl HybridSystem for EvModel {
         self.roots.iter().map(|r| r.direction).collect()
     }
 
-    /// Band edges change nothing but the smoothness of the right-hand side. A limit crossing
-    /// switches the controller's mode; a wheel stop sets p11 to exactly 0 and sticks or
-    /// reverses by the static test; a release starts sliding. Always a restart.
+    /// Every event closes the charge books' run. A crossing of the battery current does
+    /// nothing else: the integration goes on. Band edges change nothing but the smoothness of
+    /// the right-hand side. A limit crossing switches the controller's mode; a wheel stop
+    /// sets p11 to exactly 0 and sticks or reverses by the static test; a release starts
+    /// sliding. Each of those is a restart.
     fn on_events(&mut self, t: f64, y: &mut [f64], events: &[Event]) -> EventAction {
+        self.books.close(y[NET_CHARGE]);
+        if self.only_current_crossings(events) {
+            return EventAction::Continue;
+        }
         let kinds: Vec<RootKind> = events
             .iter()
             .filter_map(|e| self.roots.get(e.index).map(|r| r.kind))
@@ -312,5 +412,9 @@ impl HybridSystem for EvModel {
         }
         self.rebuild_roots();
         EventAction::Restart
+    }
+
+    fn restarts_at(&self, events: &[Event]) -> bool {
+        !self.only_current_crossings(events)
     }
 }

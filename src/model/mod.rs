@@ -57,7 +57,7 @@ mod sensitivity;
 pub use battery::{Battery, BatteryTable, Interpolation, OcvTable, RcPair, Thevenin};
 pub use brakes::{BrakeFriction, Sense, WheelMode};
 pub use elements::{Elements, ElementsOn};
-pub use hybrid::{BandEdge, EventKind, RootKind};
+pub use hybrid::{BandEdge, ChargeBooks, EventKind, RootKind};
 pub use layout::{Layout, MAX_ENTRIES, StateVec};
 pub use limits::{CurrentLimit, LimitMode};
 pub use params::{BatteryVoltage, Cutoff, Params, Variants};
@@ -250,6 +250,8 @@ pub struct EvModel {
     wheel: WheelMode,
     /// The active root functions of the current modes.
     roots: Vec<hybrid::Root>,
+    /// Charge drawn and regenerated, summed between crossings of i = 0.
+    books: ChargeBooks,
     /// The drive's segments of constant stick sign, and their boundaries (the schedule).
     segments: Vec<Segment>,
     schedule: Vec<f64>,
@@ -349,6 +351,7 @@ impl EvModel {
             limit: LimitMode::Linear,
             wheel: WheelMode::Free,
             roots: Vec::with_capacity(8),
+            books: ChargeBooks::default(),
             segment,
             mode: Mode::new(segment.sign, variants.cutoff),
             theta_rate: 0.0,
@@ -524,6 +527,7 @@ impl EvModel {
         let q1 = self.q10 + y[NET_CHARGE];
         let q_batt = 2.0 * self.q10 - q1;
         let f1 = pt.current;
+        let (drawn, regenerated) = self.charge_books(y);
         Outputs {
             t,
             stick_angle: self.stick_angle(t),
@@ -545,8 +549,8 @@ impl EvModel {
                 / pt.ratio,
             brake_torque: pt.brake,
             net_charge_drawn: y[NET_CHARGE],
-            charge_drawn: y[DRAWN],
-            charge_regenerated: y[REGENERATED],
+            charge_drawn: drawn,
+            charge_regenerated: regenerated,
             kinetic_energy: y[MOMENTUM] * y[MOMENTUM] / (2.0 * p.mass),
             energy_resistance: y[E_RESISTANCE],
             energy_friction: y[E_MOTOR_FRICTION] + y[E_WHEEL_FRICTION],
@@ -668,7 +672,8 @@ impl OdeSystem for EvModel {
     }
 
     /// The active root functions of the current modes (`hybrid.rs`): with every element off,
-    /// the saturation edges while the brakes are applied and none otherwise.
+    /// the saturation edges while the brakes are applied, then the current while the battery
+    /// is connected.
     #[inline]
     fn num_roots(&self) -> usize {
         self.roots.len()
@@ -677,8 +682,13 @@ impl OdeSystem for EvModel {
     #[inline]
     fn roots(&mut self, t: f64, y: &[f64], g: &mut [f64]) -> CallbackResult {
         if self.plain {
+            let mut k = 0;
             if self.mode.brakes_applied {
-                g.copy_from_slice(&self.saturation_edges(y));
+                g[..2].copy_from_slice(&self.saturation_edges(y));
+                k = 2;
+            }
+            if self.mode.battery_connected {
+                g[k] = self.point(t, y).current;
             }
             return Ok(());
         }

@@ -6,7 +6,8 @@
 //! restarts there and steps to the piece's end exactly; after each step the event locator
 //! looks for crossings of the system's active root functions on the step's interpolant; at
 //! a crossing the observers see the step up to it, the system handles it, and the backend
-//! restarts there if the system asks.
+//! restarts there if the system asks; if it does not (a crossing the system only books),
+//! the rest of the step is scanned on, and the observers see the step piece by piece.
 
 use super::budget::Budget;
 use super::counting::Counted;
@@ -208,17 +209,22 @@ impl Driver {
         S: HybridSystem,
     {
         let t_end = *integ.problem().schedule().last().unwrap_or(&t1);
-        loop {
+        'steps: loop {
             self.budget.step(integ.t(), t_end)?;
             let outcome = integ.step()?;
             self.budget.check_progress(integ.t(), t1)?;
             if self.budget.stiffness_check_due() {
                 self.budget.check_stiffness(&integ.stats(), integ.t(), t1)?;
             }
-            if let Some(events) = self.locator.next_event(integ)? {
+            // Every crossing in the step, earliest first: after one the system lets the
+            // step stand (`Continue`), the rest of the step is scanned on.
+            while let Some(events) = self.locator.next_event(integ)? {
                 let te = events[0].t;
-                for e in &events {
-                    self.budget.event(e.t)?;
+                let restarts = integ.problem().inner().restarts_at(&events);
+                if restarts {
+                    for e in &events {
+                        self.budget.event(e.t)?;
+                    }
                 }
                 if te == integ.t() {
                     self.y.copy_from_slice(integ.y());
@@ -274,7 +280,7 @@ impl Driver {
                         for o in observers.iter_mut() {
                             o.restart(&at)?;
                         }
-                        continue;
+                        continue 'steps;
                     }
                     // At the piece's end the boundary restarts anyway; `Continue` goes on
                     // with the rest of the step.

@@ -48,4 +48,14 @@ pub trait HybridSystem: OdeSystem {
         let _ = (t, y, events);
         EventAction::Restart
     }
+
+    /// Whether handling these crossings (in the current mode, before
+    /// [`HybridSystem::on_events`]) can restart the integration or end the run: such events
+    /// count against the driver's event and chattering budgets ([`super::budget`]). Crossings
+    /// the system only books (`on_events` answers [`EventAction::Continue`]) restart nothing
+    /// and count against neither. By default every crossing counts.
+    fn restarts_at(&self, events: &[Event]) -> bool {
+        let _ = events;
+        true
+    }
 }

@@ -1,6 +1,7 @@
 //! The dense output of a run, kept for [`crate::sim::Simulation::at`]: each step's solution
 //! sampled by the backend's own interpolant at the seven Chebyshev–Lobatto points of the step,
-//! and the model (its modes) from each piece start and restart on.
+//! and the model (its modes and charge books) from each piece start, restart and crossing of
+//! the battery current on.
 //!
 //! Every backend's interpolant is a polynomial of degree at most 6 in a step (CVODE's
 //! Nordsieck history up to order 5, RK45's and Rodas5P's continuous extensions of degree 4
@@ -8,7 +9,7 @@
 //! rounding.
 
 use crate::model::{EvModel, StateVec};
-use crate::ode::{Observer, PointView, SolverError, StepView};
+use crate::ode::{EventView, Observer, PointView, SolverError, StepView};
 
 /// Points per step.
 const NODES: usize = 7;
@@ -26,8 +27,11 @@ struct Step {
 #[derive(Debug, Clone, Default)]
 pub struct DenseOutput {
     steps: Vec<Step>,
-    /// The model from each time on (piece starts, restarts after events), in time order.
+    /// The model from each time on (piece starts, restarts after events, the steps' parts
+    /// after crossings that restart nothing), in time order.
     models: Vec<(f64, EvModel)>,
+    /// An event was seen and no restart followed yet: the model changed its books there.
+    event_at: Option<f64>,
 }
 
 /// The `j`-th of [`NODES`] Chebyshev–Lobatto points of `[t0, t1]`, both ends exact.
@@ -50,7 +54,9 @@ impl DenseOutput {
         let k = self.steps.partition_point(|s| s.t1 < t);
         let step = self.steps.get(k).filter(|s| s.t0 <= t)?;
         let model = &self.models[self.models.partition_point(|(from, _)| *from <= t).max(1) - 1].1;
-        Some((interpolate(step, t), model))
+        let mut state = interpolate(step, t);
+        model.fill_charge_books(&mut state);
+        Some((state, model))
     }
 }
 
@@ -88,11 +94,21 @@ impl Observer<EvModel> for DenseOutput {
     }
 
     fn restart(&mut self, at: &PointView<'_, EvModel>) -> Result<(), SolverError> {
+        self.event_at = None;
         self.models.push((at.t, at.system.clone()));
         Ok(())
     }
 
+    fn events(&mut self, at: &EventView<'_, EvModel>) -> Result<(), SolverError> {
+        self.event_at = Some(at.t);
+        Ok(())
+    }
+
     fn step(&mut self, step: &StepView<'_, EvModel>) -> Result<(), SolverError> {
+        // The step goes on past an event the model only booked: its books from there.
+        if let Some(te) = self.event_at.take() {
+            self.models.push((te, step.system.clone()));
+        }
         let (t0, t1) = (step.t_start, step.t);
         if t1.partial_cmp(&t0) != Some(std::cmp::Ordering::Greater) {
             return Ok(());

@@ -26,7 +26,8 @@ impl EventLog {
         t: f64,
         y: &[f64],
     ) {
-        let state = StateVec::from_slice(y);
+        let mut state = StateVec::from_slice(y);
+        model.fill_charge_books(&mut state);
         let out = model.outputs(t, &state);
         self.events.push(EventRecord {
             kind,

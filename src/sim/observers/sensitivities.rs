@@ -2,8 +2,14 @@
 //! on the output grid for the speed and the battery charge. It reads the sensitivities the
 //! backend hands every view ([`crate::ode::SensitivityOutput`]) and finds the top speed with
 //! the same [`Peaks`] the simulation uses.
+//!
+//! The charge books' sensitivities follow the books ([`crate::model::ChargeBooks`]): a run
+//! between two crossings of `i = 0` adds `Q(t₂) − Q(t₁)` to one book, and since `i = 0` at a
+//! crossing, `d/dp Q(t*(p)) = s_Q(t*)`: the run adds `s_Q(t₂) − s_Q(t₁)` to that book's
+//! sensitivity. At the other events and the boundaries, where the books are closed too, both
+//! neighbouring runs have the same sign and the terms of the moving event time cancel.
 
-use crate::model::{EvModel, N_STATES};
+use crate::model::{DRAWN, EvModel, N_STATES, NET_CHARGE, REGENERATED};
 use crate::ode::{EventView, Observer, PointView, SensitivityOutput, SolverError, StepView};
 
 use super::{Peak, Peaks};
@@ -23,6 +29,35 @@ pub struct SensitivityHistory {
     pub battery_charge_sensitivities: Vec<f64>,
 }
 
+/// The charge books' sensitivities to one parameter, closed at the latest mark.
+#[derive(Debug, Clone, Copy, Default)]
+struct BookSensitivities {
+    drawn: f64,
+    regenerated: f64,
+    /// The net charge and its sensitivity at the mark.
+    mark: (f64, f64),
+}
+
+impl BookSensitivities {
+    /// The books' sensitivities where the net charge is `q` with sensitivity `s`: the run's
+    /// change of `s_Q` goes to the book the run's change of `Q` goes to.
+    fn at(&self, q: f64, s: f64) -> (f64, f64) {
+        let (run, ds) = (q - self.mark.0, s - self.mark.1);
+        if run > 0.0 {
+            (self.drawn + ds, self.regenerated)
+        } else if run < 0.0 {
+            (self.drawn, self.regenerated - ds)
+        } else {
+            (self.drawn, self.regenerated)
+        }
+    }
+
+    fn close(&mut self, q: f64, s: f64) {
+        (self.drawn, self.regenerated) = self.at(q, s);
+        self.mark = (q, s);
+    }
+}
+
 /// Records a run's sensitivities.
 #[derive(Debug, Clone)]
 pub struct SensitivityRecorder {
@@ -40,6 +75,8 @@ pub struct SensitivityRecorder {
     /// The output grid `t0 + k·dt`.
     grid: (f64, f64, u64),
     history: Vec<SensitivityHistory>,
+    /// The charge books' sensitivities, one per parameter.
+    books: Vec<BookSensitivities>,
 }
 
 impl SensitivityRecorder {
@@ -57,7 +94,33 @@ impl SensitivityRecorder {
             end: None,
             grid: (t0, dt, 0),
             history: Vec::new(),
+            books: vec![BookSensitivities::default(); ns],
         }
+    }
+
+    /// Close the books' sensitivities at `(t, y)`; with `start`, open them there instead
+    /// (from the integrated values).
+    fn close_books(
+        &mut self,
+        t: f64,
+        y: &[f64],
+        sens: Option<&dyn SensitivityOutput>,
+        start: bool,
+    ) -> Result<(), SolverError> {
+        Self::sensitivities(sens)?.sensitivities(t, &mut self.rows)?;
+        for (k, b) in self.books.iter_mut().enumerate() {
+            let row = &self.rows[k * self.width..(k + 1) * self.width];
+            if start {
+                *b = BookSensitivities {
+                    drawn: row[DRAWN],
+                    regenerated: row[REGENERATED],
+                    mark: (y[NET_CHARGE], row[NET_CHARGE]),
+                };
+            } else {
+                b.close(y[NET_CHARGE], row[NET_CHARGE]);
+            }
+        }
+        Ok(())
     }
 
     /// The top speed and when it was reached.
@@ -71,7 +134,8 @@ impl SensitivityRecorder {
     }
 
     /// Where the run ended: time, state and quadratures, and the sensitivities there (one
-    /// row per parameter); `None` before the end.
+    /// row per parameter), the charge books and their sensitivities summed run by run;
+    /// `None` before the end.
     pub fn end(&self) -> Option<(f64, &[f64], &[f64])> {
         self.end
             .as_ref()
@@ -154,6 +218,9 @@ impl Observer<EvModel> for SensitivityRecorder {
     }
 
     fn piece_start(&mut self, at: &PointView<'_, EvModel>) -> Result<(), SolverError> {
+        if at.piece == 0 {
+            self.close_books(at.t, at.y, at.sensitivities, true)?;
+        }
         let before = self.peaks.top_speed;
         self.peaks.piece_start(at)?;
         self.follow_top_speed(before, at.sensitivities, at.system)?;
@@ -189,6 +256,7 @@ impl Observer<EvModel> for SensitivityRecorder {
     }
 
     fn events(&mut self, at: &EventView<'_, EvModel>) -> Result<(), SolverError> {
+        self.close_books(at.t, at.y, at.sensitivities, false)?;
         let before = self.peaks.top_speed;
         self.peaks.events(at)?;
         self.follow_top_speed(before, at.sensitivities, at.system)
@@ -199,6 +267,7 @@ impl Observer<EvModel> for SensitivityRecorder {
     }
 
     fn piece_end(&mut self, at: &PointView<'_, EvModel>) -> Result<(), SolverError> {
+        self.close_books(at.t, at.y, at.sensitivities, false)?;
         let before = self.peaks.top_speed;
         self.peaks.piece_end(at)?;
         self.follow_top_speed(before, at.sensitivities, at.system)
@@ -206,7 +275,13 @@ impl Observer<EvModel> for SensitivityRecorder {
 
     fn finish(&mut self, at: &PointView<'_, EvModel>) -> Result<(), SolverError> {
         Self::sensitivities(at.sensitivities)?.sensitivities(at.t, &mut self.rows)?;
-        self.end = Some((at.t, at.y.to_vec(), self.rows.clone()));
+        let mut y = at.y.to_vec();
+        at.system.fill_charge_books(&mut y);
+        for (k, b) in self.books.iter().enumerate() {
+            let row = &mut self.rows[k * self.width..(k + 1) * self.width];
+            (row[DRAWN], row[REGENERATED]) = b.at(y[NET_CHARGE], row[NET_CHARGE]);
+        }
+        self.end = Some((at.t, y, self.rows.clone()));
         Ok(())
     }
 }

@@ -60,9 +60,11 @@ impl Trajectory {
 
     fn push(&mut self, model: &EvModel, kind: SampleKind, t: f64, y: &[f64]) {
         // Built in the push: a sample is a few hundred bytes, copied once.
+        let mut state = StateVec::from_slice(y);
+        model.fill_charge_books(&mut state);
         self.samples.push(Sample {
             kind,
-            state: StateVec::from_slice(y),
+            state,
             out: model.outputs(t, y),
         });
     }
