@@ -10,8 +10,7 @@ use evsim::sim::{SampleKind, SimOptions, Simulation, SolverKind, simulate};
 
 /// The case issue 14 found (default parameters): RK45's charge regenerated was off by 3.8e-6 C
 /// at rtol 1e-8, its net charge by ~1e-12 C.
-const MINIMAL: &str =
-    "name = \"books-minimal\"\n[profile]\npoints = [[0.0, -24.26], [3.204, 1.03], [11.957, -9.58]]\n";
+const MINIMAL: &str = "name = \"books-minimal\"\n[profile]\npoints = [[0.0, -24.26], [3.204, 1.03], [11.957, -9.58]]\n";
 
 fn minimal() -> Scenario {
     Scenario::from_toml_str(MINIMAL).unwrap()
@@ -28,7 +27,10 @@ fn run(scenario: &Scenario, solver: SolverKind, rtol: f64, dense: bool) -> Simul
 /// Largest absolute error of (net charge, drawn, regenerated) over the rows every run shares
 /// (grid and boundaries), against `reference`.
 fn errors(run: &Simulation, reference: &Simulation) -> [f64; 3] {
-    let (a, b): (Vec<_>, Vec<_>) = (run.shared_rows().collect(), reference.shared_rows().collect());
+    let (a, b): (Vec<_>, Vec<_>) = (
+        run.shared_rows().collect(),
+        reference.shared_rows().collect(),
+    );
     assert_eq!(a.len(), b.len(), "shared rows");
     let mut worst = [0.0f64; 3];
     for (x, y) in a.iter().zip(&b) {
@@ -58,8 +60,9 @@ fn scales(run: &Simulation) -> [f64; 3] {
 
 /// On each backend, at rtol 1e-6, 1e-8 and 1e-10, the books' errors against the backend's own
 /// rtol-1e-12 run stay within 10× the net charge's error (or 10× of rtol·1e-3 of the scale,
-/// below which the net charge's error is luck) and below rtol times their scale. The
-/// references themselves agree across backends.
+/// below which the net charge's error is luck) and below rtol times the charge's scale (the
+/// largest of the net charge and the books: a book's error is that of the net charge's
+/// changes, however small the book). The references themselves agree across backends.
 #[test]
 fn the_books_converge_like_the_net_charge() {
     let s = minimal();
@@ -68,7 +71,10 @@ fn the_books_converge_like_the_net_charge() {
         .map(|solver| (solver, run(&s, solver, 1e-12, false)))
         .collect();
     let scale = scales(&references[0].1);
-    assert!(scale[1] > 10.0 && scale[2] > 0.1, "both books move: {scale:?}");
+    assert!(
+        scale[1] > 10.0 && scale[2] > 0.1,
+        "both books move: {scale:?}"
+    );
     for (solver, reference) in &references {
         let e = errors(reference, &references[0].1);
         for k in 0..3 {
@@ -93,7 +99,7 @@ fn the_books_converge_like_the_net_charge() {
                     e[0]
                 );
                 assert!(
-                    e[k] <= rtol * scale[k],
+                    e[k] <= rtol * scale[0].max(scale[k]),
                     "{solver} at rtol {rtol:e}: {what} off by {:.2e} of {:.3}",
                     e[k],
                     scale[k]
@@ -125,7 +131,8 @@ fn drawn_minus_regenerated_is_the_net_charge_everywhere() {
                     o.net_charge_drawn
                 );
                 assert!(
-                    o.charge_drawn >= last.0 - rounding && o.charge_regenerated >= last.1 - rounding,
+                    o.charge_drawn >= last.0 - rounding
+                        && o.charge_regenerated >= last.1 - rounding,
                     "{solver} {} t {} ({:?}): drawn {} after {}, regenerated {} after {}",
                     scenario.name,
                     o.t,
@@ -199,9 +206,16 @@ fn the_books_match_a_fine_quadrature_of_the_current() {
             .map(|e| e.t)
             .collect();
         assert!(!crossings.is_empty(), "{solver}: the current changes sign");
-        assert_eq!(located.len(), crossings.len(), "{solver}: {located:?} vs {crossings:?}");
+        assert_eq!(
+            located.len(),
+            crossings.len(),
+            "{solver}: {located:?} vs {crossings:?}"
+        );
         for (a, b) in located.iter().zip(&crossings) {
-            assert!((a - b).abs() < 1e-9, "{solver}: event at {a}, sign change at {b}");
+            assert!(
+                (a - b).abs() < 1e-9,
+                "{solver}: event at {a}, sign change at {b}"
+            );
         }
         cuts.extend(&crossings);
         cuts.sort_by(f64::total_cmp);

@@ -563,12 +563,20 @@ fn runs_always_end() {
     }
     for s in solvers() {
         for tol in ["1e-300", "5e-324", "1e-30"] {
+            // CVODE meets a vanishing absolute tolerance by the relative one alone, now that
+            // no book in its error test sits at exactly 0 until a kink (the quadratures of
+            // max(±i, 0) are out of it: sim::quadrature_control); but not the denormal 5e-324.
+            let ends = if s == "cvode" && tol != "5e-324" {
+                0
+            } else {
+                1
+            };
             cases.push(
                 case(
                     format!("{s}: --atol {tol}"),
                     &["simulate", "--solver", s, "--atol", tol],
                 )
-                .exit(1),
+                .exit(ends),
             );
         }
         for tol in ["5e-324", "1e-300", "1e-20"] {
@@ -597,8 +605,39 @@ fn runs_always_end() {
             ));
         }
         // A nearly discontinuous brake holds CVODE to tiny steps: at a loose tolerance
-        // (~1e-6 s), or at delta 1e-12 (~4e-12 s).
-        for (d, rtol) in [("1e-9", "1e-3"), ("1e-12", "1e-3"), ("1e-12", "1e-8")] {
+        // (~1e-6 s), or at delta 1e-12 (~4e-12 s). At the loose tolerance, with the brake's
+        // energy in the error test, the steps zigzag across the band's edge and the chattering
+        // test fires first: either diagnosis ends the run.
+        for (d, rtol) in [("1e-9", "1e-3"), ("1e-12", "1e-3")] {
+            cases.push(
+                case(
+                    format!("full stop, cvode, delta {d}, rtol {rtol}"),
+                    &[
+                        "simulate",
+                        "--scenario",
+                        "full-stop",
+                        "--solver",
+                        "cvode",
+                        "--delta",
+                        d,
+                        "--rtol",
+                        rtol,
+                    ],
+                )
+                .exit(1)
+                .check(|_, o| {
+                    let err = &o.stderr;
+                    if err.contains("collapsed") || err.contains("chattering") {
+                        Ok(())
+                    } else {
+                        Err(format!(
+                            "stderr names neither a collapse nor chattering: {err}"
+                        ))
+                    }
+                }),
+            );
+        }
+        for (d, rtol) in [("1e-12", "1e-8")] {
             cases.push(
                 case(
                     format!("full stop, cvode, delta {d}, rtol {rtol}"),

@@ -94,12 +94,10 @@ proptest! {
         }
         let o = sim.last().unwrap().out;
         let books = o.kinetic_energy + o.energy_resistance + o.energy_friction + o.energy_brake;
-        // The energies are quadratures outside the error test (sim::quadrature_control): they
-        // follow the states' steps, so a drive that barely moves (0.05 J found) meets an
-        // absolute floor of 1e-7 J; in the brake band they close to ~1e-7 of their size at
-        // rtol 1e-10 (1.05e-7 found), an accuracy gap noted on issue 14.
-        let scale = o.energy_battery.abs().max(books.abs());
-        prop_assert!((o.energy_battery - books).abs() <= 1e-6 * scale + 1e-7,
+        // The energies are in the error test (sim::quadrature_control), so the balance
+        // closes to the tolerance, in the brake band too.
+        let scale = o.energy_battery.abs().max(books.abs()).max(1e-6);
+        prop_assert!((o.energy_battery - books).abs() <= 1e-7 * scale,
             "battery {} J vs books {} J", o.energy_battery, books);
     }
 

@@ -377,7 +377,12 @@ fn charge_book_sensitivities_across_current_reversals() {
     for output in ["charge_drawn", "charge_regenerated"] {
         let moved = PARAMETER_NAMES
             .iter()
-            .filter(|p| s.get(output, p).unwrap().normalized.is_some_and(|n| n.abs() > 1e-2))
+            .filter(|p| {
+                s.get(output, p)
+                    .unwrap()
+                    .normalized
+                    .is_some_and(|n| n.abs() > 1e-2)
+            })
             .count();
         assert!(moved >= 4, "{output}: only {moved} parameters matter");
     }

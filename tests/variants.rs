@@ -127,8 +127,11 @@ const G: f64 = 9.81;
 /// existed (files written by `evsim simulate --json`, rtol 1e-8: CVODE's at commit 20a9b30,
 /// RK45's and Rodas' regenerated when their quadratures became native and only distance and
 /// the two charges stayed in the error test — 2–8 fewer steps, v_max within 7e-9 relative,
-/// the step-end peak currents within 4e-4): every digit of the final state, the peaks, the
-/// books, the event times and the solver's counters.
+/// the step-end peak currents within 4e-4; all six regenerated when the charge books became
+/// sums between crossings of i = 0, logged as events, and the energies took the place of
+/// the charge quadratures in the error test — 6–67 fewer steps, v_max within 3e-8
+/// relative): every digit of the final state, the peaks, the books, the event times and the
+/// solver's counters.
 /// A backend change that alters results on purpose regenerates them with
 /// `evsim simulate --scenario S --solver B --json > tests/data/elements-off/S-B.json`.
 #[test]

@@ -200,26 +200,22 @@ impl SimOptions {
 
 /// The error control of the EV model's quadratures, the one place it is chosen.
 ///
-/// Distance, charge drawn and charge regenerated are results a user reads (the summary,
-/// the study's errors, issue 14's accuracy gap): they are in the error test, with the
-/// states' absolute tolerance `atol`, so a step that gets them wrong is rejected — in
-/// particular around the kinks of `max(±i, 0)` where the current changes sign. The four
-/// energies feed only the energy books: smooth functions of the states, integrated with
-/// the same steps at the method's order, they follow the states' accuracy without
-/// shrinking any step, so they stay out of the error test.
+/// Distance and every energy book are results a user reads (the summary, the study's errors,
+/// the energy balance of docs/MODEL.md §2.5 and §8.8): they are in the error test, with the
+/// states' absolute tolerance `atol`, so the energy balance closes to the tolerance, in the
+/// brake band too. The two quadratures of `max(±i, 0)` stay out of it: the charge books a
+/// run reports are summed between the crossings of `i = 0` from the net charge, a state
+/// ([`crate::model::ChargeBooks`]), and the kinked integrands would only make the error test
+/// reject steps across every sign change of the current.
 pub fn quadrature_control(layout: &Layout, atol: f64) -> QuadratureControl {
-    // With an element on, every book is in the test: the elements' books (road work, R0,
-    // RC, OCV, controller energies) close MODEL.md §8.8's energy balance with the others,
-    // which the tests hold to 1e-8 J.
-    let elements = *layout != Layout::base();
-    let controlled = [layout.distance, layout.drawn, layout.regenerated];
+    let unread = [layout.drawn, layout.regenerated];
     QuadratureControl::On(AbsTol::Vector(
         (layout.states..layout.len)
             .map(|i| {
-                if elements || controlled.contains(&i) {
-                    atol
-                } else {
+                if unread.contains(&i) {
                     f64::INFINITY
+                } else {
+                    atol
                 }
             })
             .collect(),
