@@ -40,8 +40,8 @@ fn errors(run: &Simulation, reference: &Simulation) -> [f64; 3] {
             x.out.charge_drawn - y.out.charge_drawn,
             x.out.charge_regenerated - y.out.charge_regenerated,
         ];
-        for k in 0..3 {
-            worst[k] = worst[k].max(d[k].abs());
+        for (w, d) in worst.iter_mut().zip(d) {
+            *w = w.max(d.abs());
         }
     }
     worst
@@ -77,11 +77,10 @@ fn the_books_converge_like_the_net_charge() {
     );
     for (solver, reference) in &references {
         let e = errors(reference, &references[0].1);
-        for k in 0..3 {
+        for (k, (e, scale)) in e.iter().zip(scale).enumerate() {
             assert!(
-                e[k] <= 1e-9 * scale[k],
-                "{solver} reference [{k}] off by {:.1e}",
-                e[k]
+                *e <= 1e-9 * scale,
+                "{solver} reference [{k}] off by {e:.1e}"
             );
         }
         for rtol in [1e-6, 1e-8, 1e-10] {
@@ -223,10 +222,10 @@ fn the_books_match_a_fine_quadrature_of_the_current() {
         let (mut drawn, mut regenerated) = (0.0, 0.0);
         for c in cuts.windows(2) {
             let (mid, half) = (0.5 * (c[0] + c[1]), 0.5 * (c[1] - c[0]));
-            for k in 0..5 {
-                let i = current(mid + half * x[k]);
-                drawn += half * w[k] * i.max(0.0);
-                regenerated += half * w[k] * (-i).max(0.0);
+            for (x, w) in x.iter().zip(&w) {
+                let i = current(mid + half * x);
+                drawn += half * w * i.max(0.0);
+                regenerated += half * w * (-i).max(0.0);
             }
         }
         let end = r.last().unwrap().out;
