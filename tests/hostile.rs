@@ -637,26 +637,24 @@ fn runs_always_end() {
                 }),
             );
         }
-        for (d, rtol) in [("1e-12", "1e-8")] {
-            cases.push(
-                case(
-                    format!("full stop, cvode, delta {d}, rtol {rtol}"),
-                    &[
-                        "simulate",
-                        "--scenario",
-                        "full-stop",
-                        "--solver",
-                        "cvode",
-                        "--delta",
-                        d,
-                        "--rtol",
-                        rtol,
-                    ],
-                )
-                .exit(1)
-                .needle("collapsed"),
-            );
-        }
+        cases.push(
+            case(
+                "full stop, cvode, delta 1e-12, rtol 1e-8",
+                &[
+                    "simulate",
+                    "--scenario",
+                    "full-stop",
+                    "--solver",
+                    "cvode",
+                    "--delta",
+                    "1e-12",
+                    "--rtol",
+                    "1e-8",
+                ],
+            )
+            .exit(1)
+            .needle("collapsed"),
+        );
     }
     verify_all(cases);
 }
