@@ -6,7 +6,8 @@
 # target/bench-against/), links both into benches/compare/harness.rs, and alternates
 # batches of the two on every (scenario, solver, rtol) so that machine noise hits both alike.
 # Prints medians per drive and the median of the per-round ratios with their range.
-# EVSIM_BENCH_SOLVERS (cvode,rk45) and EVSIM_BENCH_RTOLS (1e-6,1e-8) choose the drives.
+# EVSIM_BENCH_SOLVERS (cvode,rk45; also rodas) and EVSIM_BENCH_RTOLS (1e-6,1e-8) choose the
+# drives, EVSIM_BENCH_OUTPUT_STEP the output grid (0.1 s; 1e3 for none, as the peers bench).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 rev=${1:?usage: scripts/bench-against.sh REV [ROUNDS]}

@@ -216,15 +216,18 @@ pub(crate) fn eval_rhs<P: crate::ode::OdeSystem + ?Sized>(
 
 /// The first of the first `len` values of `v` that is not finite, with its index. The usual
 /// answer, none, takes one branch-free pass over the whole slice (whose padding is zero):
-/// an infinity or a NaN has every exponent bit set, and or-ing integers vectorizes where
-/// adding floats cannot be reordered.
+/// an infinity or a NaN has every exponent bit set, so adding one unit of the exponent's
+/// lowest bit carries into the sign bit exactly for them, and or-ing those sums vectorizes
+/// with SSE2's integer and/add/or (a 64-bit compare would need SSE4.1, and adding floats
+/// cannot be reordered).
 #[inline(always)]
 pub(crate) fn non_finite(v: &[f64], len: usize) -> Option<(usize, f64)> {
     const EXPONENT: u64 = 0x7ff0_0000_0000_0000;
-    let all_ones = v.iter().fold(0u64, |acc, x| {
-        acc | u64::from(x.to_bits() & EXPONENT == EXPONENT)
+    const EXPONENT_LSB: u64 = 0x0010_0000_0000_0000;
+    let carried = v.iter().fold(0u64, |acc, x| {
+        acc | ((x.to_bits() & EXPONENT) + EXPONENT_LSB)
     });
-    if all_ones == 0 {
+    if carried >> 63 == 0 {
         return None;
     }
     v[..len]
@@ -290,10 +293,11 @@ mod tests {
             -0.0,
             f64::MIN_POSITIVE,
             5e-324,
-            0.0,
-            0.0,
+            f64::MAX,
+            -f64::MAX,
         ];
-        assert_eq!(non_finite(&v, 6), None);
+        // The largest finite exponent must not carry into the sign bit.
+        assert_eq!(non_finite(&v, 8), None);
         for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
             v[4] = bad;
             let (i, x) = non_finite(&v, 6).unwrap();

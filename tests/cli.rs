@@ -654,7 +654,14 @@ fn sensitivity_bad_input_is_one_line_and_exit_2() {
         "--plot",
         dir.path().join("missing/s.svg").to_str().unwrap(),
     ]);
-    assert_input_error(&o, if sundials { "missing" } else { "not in this build" });
+    assert_input_error(
+        &o,
+        if sundials {
+            "missing"
+        } else {
+            "not in this build"
+        },
+    );
 }
 
 /// The cycle's and the sensitivities' figures are SVG only: a .png is refused before any

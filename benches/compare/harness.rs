@@ -38,6 +38,11 @@ fn main() {
         .iter()
         .map(|s| s.parse().expect("EVSIM_BENCH_RTOLS: numbers"))
         .collect();
+    // The output grid's spacing (the library's default, 0.1 s; 1e3 is no grid, as the peers
+    // bench runs).
+    let output_step: f64 = std::env::var("EVSIM_BENCH_OUTPUT_STEP")
+        .map(|s| s.parse().expect("EVSIM_BENCH_OUTPUT_STEP: a number"))
+        .unwrap_or(0.1);
     for scenario in ["seed", "full-stop"] {
         for solver in solvers.iter().map(String::as_str) {
             for &rtol in &rtols {
@@ -46,14 +51,18 @@ fn main() {
                 let new_o = evsim::sim::SimOptions {
                     solver: solver.parse().unwrap(),
                     rtol,
+                    output_step,
                     ..Default::default()
                 };
                 let old_o = evsim_base::sim::SimOptions {
                     solver: match solver {
                         "cvode" => evsim_base::sim::SolverKind::Cvode,
-                        _ => evsim_base::sim::SolverKind::Rk45,
+                        "rk45" => evsim_base::sim::SolverKind::Rk45,
+                        "rodas" => evsim_base::sim::SolverKind::Rodas,
+                        other => panic!("EVSIM_BENCH_SOLVERS: no solver {other:?} in the base"),
                     },
                     rtol,
+                    output_step,
                     ..Default::default()
                 };
                 let mut run_new = || {

@@ -828,14 +828,19 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             }
             let ts = self.t + NODES[K] * h;
             self.stats.rhs_evals += 1;
-            match eval_rhs(
-                &mut self.problem,
-                ts,
-                self.stage_y.as_slice(),
-                self.stage_f.as_mut_slice(),
-                n,
-                nq,
-            ) {
+            // f_K into `stage_f`, g_K straight into the quadrature lanes of u_K, where the
+            // step's quadrature formulas read it.
+            let (ys, fs, gs) = (
+                &self.stage_y.as_slice()[..n],
+                &mut self.stage_f.as_mut_slice()[..n],
+                &mut self.u[K].as_mut_slice()[n..n + nq],
+            );
+            let evaluated = if nq == 0 {
+                self.problem.rhs(ts, ys, fs)
+            } else {
+                self.problem.rhs_with_quadratures(ts, ys, fs, gs)
+            };
+            match evaluated {
                 Ok(()) => {}
                 Err(e @ CallbackError::Recoverable(_)) => {
                     return Err(StageFailure::Recoverable(ts, e));
@@ -848,7 +853,11 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
                     }));
                 }
             }
-            if let Some((i, v)) = non_finite(&self.stage_f.as_slice()[..w], n + nq) {
+            let (fs, gs) = (&self.stage_f.as_slice()[..n], &self.u[K].as_slice()[n..w]);
+            if non_finite(fs, n).is_some() || non_finite(gs, nq).is_some() {
+                let (i, v) = non_finite(fs, n)
+                    .or_else(|| non_finite(gs, nq).map(|(i, v)| (n + i, v)))
+                    .unwrap_or((0, f64::NAN));
                 return Err(StageFailure::Recoverable(
                     ts,
                     CallbackError::Recoverable(format!("non-finite derivative dy[{i}]/dt = {v}")),
@@ -865,9 +874,12 @@ impl<P: OdeSystem, S: Storage> Rodas<P, S> {
             } else {
                 self.stage_f.as_slice()
             };
-            // The quadrature lanes of u_K keep g_K for the step's quadrature formulas.
+            // The quadrature lanes of u_K keep g_K for the step's quadrature formulas (the
+            // later stages evaluate it there).
             let us = rest[0].as_mut_slice();
-            us[n..w].copy_from_slice(&fs[n..w]);
+            if K == 0 {
+                us[n..w].copy_from_slice(&fs[n..w]);
+            }
             let us = &mut us[..n];
             let hd = h * D[K];
             if K == 0 {
@@ -1116,8 +1128,9 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
                     // max(err, 1e-2)^(1/5), as rodas.f floors the remembered error.
                     self.err_acc_pow = err_pow.max(ERR_FLOOR_POW);
                 }
-                std::mem::swap(&mut self.y_old, &mut self.y);
-                std::mem::swap(&mut self.y, &mut self.y_new);
+                // Copies, not swaps: a swap of inline arrays moves each twice.
+                self.y_old.clone_from(&self.y);
+                self.y.clone_from(&self.y_new);
                 if self.nq > 0 {
                     self.step_jac.clone_from(&self.jac);
                     self.step_dfdt.clone_from(&self.dfdt);
