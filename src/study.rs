@@ -318,6 +318,33 @@ pub fn run_study(
         },
     )
     .map_err(|e| e.error)?;
+    let points = study_points(
+        options,
+        &base,
+        |o| simulate(scenario, o),
+        |run| {
+            let e = errors_against(run, &reference)?;
+            Ok((e, run.stats.clone()))
+        },
+        &mut progress,
+    )?;
+    Ok(Study {
+        scenario: scenario.name.clone(),
+        reference_solver,
+        reference_rtol: options.reference_rtol,
+        points,
+    })
+}
+
+/// Every (solver, tolerance) point of a study: `run` at each, timed (repeated), and `measure`d
+/// against the reference (the three relative errors and the solver's counts).
+fn study_points<R, E: std::fmt::Display>(
+    options: &StudyOptions,
+    base: &SimOptions,
+    mut run: impl FnMut(&SimOptions) -> std::result::Result<R, E>,
+    measure: impl Fn(&R) -> Result<([f64; 3], crate::ode::Stats)>,
+    progress: &mut impl FnMut(u64, u64),
+) -> Result<Vec<StudyPoint>> {
     let tolerances = options.tolerances();
     let total = (options.solvers.len() * tolerances.len()) as u64;
     let mut done = 0;
@@ -330,15 +357,15 @@ pub fn run_study(
                 ..base.clone()
             };
             let repeated = repeat_until(options.repeats, options.min_time, MAX_RUNS, || {
-                simulate(scenario, &sim_options)
+                run(&sim_options)
             });
             let median = repeated.median();
             let runs = repeated.seconds.len() as u32;
             done += 1;
             progress(done, total);
             let point = match repeated.last {
-                Ok(run) => {
-                    let e = errors_against(&run, &reference)?;
+                Ok(r) => {
+                    let (e, stats) = measure(&r)?;
                     StudyPoint {
                         solver,
                         rtol,
@@ -346,9 +373,9 @@ pub fn run_study(
                         error_charge: e[0],
                         error_speed: e[1],
                         error_distance: e[2],
-                        steps: run.stats.steps,
-                        rhs_evals: run.stats.rhs_evals,
-                        jac_evals: run.stats.jac_evals,
+                        steps: stats.steps,
+                        rhs_evals: stats.rhs_evals,
+                        jac_evals: stats.jac_evals,
                         median_seconds: median,
                         runs,
                         failure: None,
@@ -372,8 +399,89 @@ pub fn run_study(
             points.push(point);
         }
     }
+    Ok(points)
+}
+
+/// Relative errors (net charge drawn, speed, distance) of a cycle run against a reference
+/// run, over their samples (the 0.1 s grid every run of one trace shares), each divided by the
+/// largest magnitude that quantity reaches in the reference, as [`errors_against`] does.
+pub fn cycle_errors_against(
+    run: &crate::cycle::CycleRun,
+    reference: &crate::cycle::CycleRun,
+    capacity: f64,
+) -> Result<[f64; 3]> {
+    let (a, b) = (&run.samples, &reference.samples);
+    if a.len() != b.len() {
+        return Err(Error::Unsupported(format!(
+            "cycle runs have different output rows ({} vs {})",
+            a.len(),
+            b.len()
+        )));
+    }
+    // Net charge drawn from the SOC: Δ = (SOC0 − SOC) Q, and SOC0 is shared.
+    let get: [&dyn Fn(&crate::cycle::CycleSample) -> f64; 3] =
+        [&|s| -s.soc * capacity, &|s| s.v, &|s| s.x];
+    let first = b.first().map(|s| get[0](s)).unwrap_or(0.0);
+    let mut out = [0.0; 3];
+    for (k, g) in get.iter().enumerate() {
+        let base = if k == 0 { first } else { 0.0 };
+        let scale = b
+            .iter()
+            .map(|s| (g(s) - base).abs())
+            .fold(0.0, f64::max)
+            .max(f64::MIN_POSITIVE);
+        out[k] = a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| (g(x) - g(y)).abs() / scale)
+            .fold(0.0, f64::max);
+    }
+    Ok(out)
+}
+
+/// A work-precision study of a drive cycle (`evsim study --cycle`): `vehicle` driving `trace`
+/// with the driver model (MODEL.md §11) at each tolerance on each backend, against one
+/// reference run; the error is [`cycle_errors_against`]'s. `output_step` is unused (the
+/// cycle's grid is 0.1 s).
+pub fn run_cycle_study(
+    vehicle: &crate::cycle::Vehicle,
+    trace: &crate::cycle::Trace,
+    options: &StudyOptions,
+    mut progress: impl FnMut(u64, u64),
+) -> Result<Study> {
+    options.validate()?;
+    let reference_solver = options.reference();
+    let base = SimOptions {
+        max_rows: options.max_rows,
+        atol: options.atol,
+        max_steps: options.max_steps,
+        ..SimOptions::default()
+    };
+    let cycle = |o: &SimOptions| -> Result<crate::cycle::CycleRun> {
+        let run = crate::cycle::run_cycle(vehicle.clone(), trace.clone(), o)?;
+        match run.error {
+            Some(e) => Err(Error::Solver(e)),
+            None => Ok(run),
+        }
+    };
+    let reference = cycle(&SimOptions {
+        solver: reference_solver,
+        rtol: options.reference_rtol,
+        atol: None,
+        ..base.clone()
+    })?;
+    let points = study_points(
+        options,
+        &base,
+        cycle,
+        |run| {
+            let e = cycle_errors_against(run, &reference, vehicle.capacity)?;
+            Ok((e, run.summary.stats.clone()))
+        },
+        &mut progress,
+    )?;
     Ok(Study {
-        scenario: scenario.name.clone(),
+        scenario: format!("{} with {}", trace.name, vehicle.name),
         reference_solver,
         reference_rtol: options.reference_rtol,
         points,

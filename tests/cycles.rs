@@ -132,3 +132,53 @@ fn a_huge_span_is_refused_up_front() {
     assert!(e.is_input_error());
     assert!(e.to_string().contains("--max-rows"), "{e}");
 }
+
+/// The cycle study measures what it says: the reference against itself is exact, and on a
+/// short piece of UDDS each backend's error falls as its tolerance tightens (RK45 here as
+/// the reference, so neither is judged against itself).
+#[test]
+fn cycle_study_errors_fall_with_the_tolerance() {
+    use evsim::study::{StudyOptions, cycle_errors_against, run_cycle_study};
+    let full = Trace::builtin("udds").unwrap();
+    let n = 120;
+    let trace = Trace {
+        t: full.t[..n].to_vec(),
+        v: full.v[..n].to_vec(),
+        grade: full.grade[..n].to_vec(),
+        ..full
+    };
+    let vehicle = Vehicle::load("city-ev").unwrap();
+    let options = StudyOptions {
+        solvers: vec![SolverKind::Rodas],
+        rtol_from: 1e-4,
+        rtol_to: 1e-10,
+        per_decade: 1,
+        min_time: 0.0,
+        reference_solver: Some(SolverKind::Rk45),
+        reference_rtol: 1e-12,
+        ..StudyOptions::default()
+    };
+    let study = run_cycle_study(&vehicle, &trace, &options, |_, _| {}).unwrap();
+    let errors: Vec<f64> = study.points.iter().map(|p| p.error).collect();
+    assert!(
+        study.points.iter().all(|p| p.failure.is_none()),
+        "{errors:?}"
+    );
+    assert!(
+        errors[errors.len() - 1] < 1e-9 && errors[errors.len() - 1] < errors[0],
+        "{errors:?}"
+    );
+    let run = |rtol| {
+        let o = SimOptions {
+            solver: SolverKind::Rk45,
+            rtol,
+            ..SimOptions::default()
+        };
+        run_cycle(vehicle.clone(), trace.clone(), &o).unwrap()
+    };
+    let (a, b) = (run(1e-12), run(1e-12));
+    assert_eq!(
+        cycle_errors_against(&a, &b, vehicle.capacity).unwrap(),
+        [0.0; 3]
+    );
+}

@@ -281,6 +281,18 @@ pub struct SimulateArgs {
 pub struct StudyArgs {
     #[command(flatten)]
     pub scenario: ScenarioArgs,
+    /// Study a drive cycle instead of a scenario: a built-in cycle (udds, hwfet, us06,
+    /// wltc_3b) or a CSV trace, driven by --vehicle (MODEL.md §11).
+    #[arg(long, value_name = "NAME|FILE.csv", conflicts_with_all = ["scenario", "set", "profile"])]
+    pub cycle: Option<String>,
+    /// The vehicle of --cycle: city-ev or a scenario file.
+    #[arg(
+        long,
+        value_name = "NAME|FILE.toml",
+        requires = "cycle",
+        default_value = "city-ev"
+    )]
+    pub vehicle: String,
     /// Solvers to study, comma-separated.
     #[arg(long, value_enum, value_delimiter = ',', default_values_t = default_solvers())]
     pub solvers: Vec<Solver>,

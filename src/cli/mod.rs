@@ -426,6 +426,9 @@ fn failed_points<'a>(
 }
 
 fn study_cmd(a: StudyArgs) -> CliResult {
+    if let Some(cycle) = a.cycle.clone() {
+        return cycle_study_cmd(a, &cycle);
+    }
     let loaded = load_scenario(&a.scenario)?;
     let scenario = &loaded.scenario;
     let csv_to_stdout = stdout_csv(a.csv.as_deref(), a.json)?;
@@ -508,6 +511,81 @@ fn study_cmd(a: StudyArgs) -> CliResult {
             loaded.described(),
             study.reference_solver,
             study.reference_rtol
+        );
+        let bytes = evsim::plot::render_log_log(
+            format.unwrap_or(evsim::plot::Format::Svg),
+            &title,
+            "median wall time [s]",
+            "error (max relative, charge/speed/distance)",
+            &study.series(),
+        )
+        .map_err(internal)?;
+        out.write_bytes(&bytes)?;
+    }
+    if csv_to_stdout {
+        emit_with(|w| study.write_csv(w).map_err(csv_io))?;
+    } else if a.json {
+        emit(&json(&report::StudyJson::new(&study, options.atol))?)?;
+    } else {
+        emit(&study.table())?;
+    }
+    failed_points(
+        "study",
+        "rtol",
+        study
+            .points
+            .iter()
+            .filter_map(|p| p.failure.as_deref().map(|f| (p.solver, p.rtol, f))),
+        study.points.len(),
+    )
+}
+
+/// `evsim study --cycle`: the work-precision study of a drive cycle.
+fn cycle_study_cmd(a: StudyArgs, cycle: &str) -> CliResult {
+    let trace = evsim::cycle::Trace::load(cycle)?;
+    let vehicle = evsim::cycle::Vehicle::load(&a.vehicle)?;
+    let csv_to_stdout = stdout_csv(a.csv.as_deref(), a.json)?;
+    require_available(&a.solvers)?;
+    let options = StudyOptions {
+        solvers: a.solvers.iter().map(|&s| s.into()).collect(),
+        rtol_from: a.rtol_from,
+        rtol_to: a.rtol_to,
+        per_decade: a.per_decade,
+        repeats: a.repeats,
+        min_time: a.min_time,
+        reference_solver: a.reference_solver.map(Into::into),
+        reference_rtol: a.reference_rtol,
+        jacobian: a.jacobian.into(),
+        output_step: evsim::cycle::GRID,
+        max_rows: Some(a.max_rows),
+        atol: a.atol,
+        max_steps: Some(a.max_steps),
+    };
+    options.validate()?;
+    if !options.reference().available() {
+        return Err(Failure::input(format!(
+            "reference solver '{}' is not in this build",
+            options.reference()
+        )));
+    }
+    let inputs: Vec<PathBuf> = [cycle, a.vehicle.as_str()]
+        .into_iter()
+        .filter(|s| std::path::Path::new(s).exists())
+        .map(PathBuf::from)
+        .collect();
+    let outputs = prepare_outputs(
+        &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
+        &inputs,
+    )?;
+    let format = plot_format(a.plot.as_deref())?;
+    let study = study::run_cycle_study(&vehicle, &trace, &options, |_, _| {})?;
+    if let Some(out) = &outputs[0] {
+        out.write(|w| study.write_csv(w).map_err(csv_io))?;
+    }
+    if let Some(out) = &outputs[1] {
+        let title = format!(
+            "work-precision on the cycle '{}'\nreference: {} at rtol {:e}",
+            study.scenario, study.reference_solver, study.reference_rtol
         );
         let bytes = evsim::plot::render_log_log(
             format.unwrap_or(evsim::plot::Format::Svg),
