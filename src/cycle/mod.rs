@@ -203,11 +203,28 @@ pub fn band(trace: &Trace, t: f64) -> (f64, f64) {
     ((lo - BAND_SPEED).max(0.0), hi + BAND_SPEED)
 }
 
+/// The backend that drives a cycle: the one named, or for [`SolverKind::Auto`] RK45. A trace
+/// restarts the integration at every sample (1 s apart), which caps every backend's step
+/// and costs a one-step explicit method nothing, and nothing on a cycle is stiff enough to
+/// bound RK45 (on UDDS at rtol 1e-8 it takes 6239 steps, Rodas 6151); so RK45 is the
+/// fastest at every tolerance measured (docs/PERFORMANCE.md, "Drive cycles") and the most
+/// accurate on the trace miss.
+pub fn resolve(solver: SolverKind) -> SolverKind {
+    match solver {
+        SolverKind::Auto => SolverKind::Rk45,
+        kind => kind,
+    }
+}
+
 /// Drive `trace` with `vehicle` under `options` (solver, tolerances, budgets).
 pub fn run_cycle(vehicle: Vehicle, trace: Trace, options: &SimOptions) -> Result<CycleRun> {
     // Every book of a cycle is a figure the report reads (energies, Wh/km, the balance), so
     // every one is in the error test with the states' atol.
     let atol = options.atol.unwrap_or(options.rtol);
+    let options = &SimOptions {
+        solver: resolve(options.solver),
+        ..options.clone()
+    };
     let config = options
         .validate()?
         .with_quadratures(crate::ode::QuadratureControl::On(
@@ -292,8 +309,7 @@ fn summarize(
         cycle: trace.name.clone(),
         vehicle: v.name.clone(),
         solver: match options.solver {
-            // As SimOptions::validate resolves it: a cycle always meets the brake band.
-            SolverKind::Auto => format!("{} (auto)", SolverKind::auto_choice(options.rtol, true)),
+            SolverKind::Auto => format!("{} (auto)", resolve(SolverKind::Auto)),
             kind => kind.to_string(),
         },
         rtol: options.rtol,
