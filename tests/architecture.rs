@@ -116,6 +116,7 @@ impl HybridSystem for Counting {
 struct StepCounter {
     steps: u64,
     cut: u64,
+    last_cut: f64,
     restarts: u64,
     pieces: u64,
 }
@@ -126,12 +127,20 @@ impl<S> Observer<S> for StepCounter {
     }
     fn piece_start(&mut self, _at: &PointView<'_, S>) -> Result<(), SolverError> {
         self.pieces += 1;
+        self.last_cut = f64::NAN;
         Ok(())
     }
     fn step(&mut self, step: &StepView<'_, S>) -> Result<(), SolverError> {
         assert!(step.cut_by_event || step.f.is_some());
+        // The views of one step partition it: a view that starts where the last cut one
+        // ended, with no restart between, is the rest of the same step.
+        if step.t_start == self.last_cut {
+            self.cut -= 1;
+        }
+        self.last_cut = f64::NAN;
         if step.cut_by_event {
             self.cut += 1;
+            self.last_cut = step.t;
         } else {
             self.steps += 1;
         }
@@ -139,6 +148,7 @@ impl<S> Observer<S> for StepCounter {
     }
     fn restart(&mut self, _at: &PointView<'_, S>) -> Result<(), SolverError> {
         self.restarts += 1;
+        self.last_cut = f64::NAN;
         Ok(())
     }
 }
@@ -159,7 +169,10 @@ fn stats_count_every_model_evaluation_on_every_backend() {
                 jac: counters[2].clone(),
                 quadratures: counters[3].clone(),
             };
-            let mut observer = StepCounter::default();
+            let mut observer = StepCounter {
+                last_cut: f64::NAN,
+                ..StepCounter::default()
+            };
             let run = integrate(
                 &backend,
                 system,

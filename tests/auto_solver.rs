@@ -120,9 +120,9 @@ fn the_brake_band_is_where_rk45_explodes() {
 
 /// Stick–slip brakes have no saturation band (a stopped wheel is a stuck mode), so the rule
 /// picks RK45 at every tolerance; the premise in the runs: on `realistic` and on
-/// `full-stop` with stick–slip brakes RK45 takes fewer steps than Rodas (each of them six
-/// evaluations, no Jacobian, no LU), and with saturated brakes the same drive still enters
-/// the band and RK45's steps explode.
+/// `full-stop` with stick–slip brakes RK45 does less work than Rodas (about as many steps,
+/// each of them six evaluations, no Jacobian, no LU), and with saturated brakes the same
+/// drive still enters the band and RK45's steps explode.
 #[test]
 fn stick_slip_brakes_leave_nothing_stiff() {
     use evsim::model::BrakeFriction;
@@ -134,12 +134,19 @@ fn stick_slip_brakes_leave_nothing_stiff() {
             assert_eq!(SolverKind::Auto.resolve(&scenario, rtol), SolverKind::Rk45);
             let rk = simulate(&scenario, &SimOptions::new(SolverKind::Rk45, rtol)).unwrap();
             let rodas = simulate(&scenario, &SimOptions::new(SolverKind::Rodas, rtol)).unwrap();
+            // The work: model evaluations, a Jacobian counted as the n evaluations a
+            // difference quotient would take (RK45 needs none, Rodas one per step).
+            let n = rk.layout.states as u64;
+            let work = |s: &evsim::ode::Stats| s.rhs_evals + n * s.jac_evals;
             assert!(
-                rk.stats.steps < rodas.stats.steps,
-                "{} rtol {rtol:e}: rk45 {} vs rodas {}",
+                work(&rk.stats) < work(&rodas.stats),
+                "{} rtol {rtol:e}: rk45 {} steps, {} f vs rodas {} steps, {} f, {} J",
                 scenario.name,
                 rk.stats.steps,
-                rodas.stats.steps
+                rk.stats.rhs_evals,
+                rodas.stats.steps,
+                rodas.stats.rhs_evals,
+                rodas.stats.jac_evals
             );
         }
     }

@@ -100,8 +100,9 @@ fn simulate_writes_csv_with_units_and_an_svg() {
         );
     }
     let rows: Vec<csv::StringRecord> = rdr.records().map(Result::unwrap).collect();
-    // 621 grid times minus the 9 breakpoint times, plus the 16 boundary rows (8 segments).
-    assert_eq!(rows.len(), 628);
+    // 621 grid times minus the 9 breakpoint times, plus the 16 boundary rows (8 segments),
+    // plus the current's one sign change (regeneration starts).
+    assert_eq!(rows.len(), 629);
     let t_col = header.iter().position(|h| h == "t [s]").unwrap();
     let last_t: f64 = rows.last().unwrap()[t_col].parse().unwrap();
     assert_eq!(last_t, 62.0);

@@ -208,8 +208,15 @@ fn cvode_and_rk45_agree_on_both_scenarios() {
             scenario.name
         );
         for (ea, eb) in a.events.iter().zip(&b.events) {
+            // A crossing of i = 0 is located to the current's error over its slope, which
+            // is small where the current turns slowly (2.1e-8 s apart at 42.7 s on `seed`);
+            // the band edges are crossed steeply.
+            let tol = match ea.kind {
+                EventKind::RegenerationStart | EventKind::RegenerationEnd => 1e-7,
+                _ => 1e-8,
+            };
             assert!(
-                (ea.t - eb.t).abs() < 1e-8,
+                (ea.t - eb.t).abs() < tol,
                 "{}: {:?} at {} vs {}",
                 scenario.name,
                 ea.kind,
@@ -352,8 +359,9 @@ fn trajectory_has_grid_boundaries_and_events_in_time_order() {
         );
     }
     // 621 grid/boundary times over 62 s at 0.1 s, boundaries twice (8 segments: 16 rows on
-    // 9 breakpoint times), and the band entry.
+    // 9 breakpoint times), the band entry and the current's one sign change (regeneration
+    // starts in the cruise's ratio sweep).
     let grid_and_boundaries = sim.shared_rows().count();
     assert_eq!(grid_and_boundaries, 621 - 9 + 16);
-    assert_eq!(sim.samples.len(), grid_and_boundaries + 1);
+    assert_eq!(sim.samples.len(), grid_and_boundaries + 2);
 }

@@ -217,7 +217,9 @@ impl Driver {
                 self.budget.check_stiffness(&integ.stats(), integ.t(), t1)?;
             }
             // Every crossing in the step, earliest first: after one the system lets the
-            // step stand (`Continue`), the rest of the step is scanned on.
+            // step stand (`Continue`), the rest of the step is scanned on. The observers'
+            // views partition the step: a view after a `Continue` starts at its event.
+            let mut view_start = integ.last_step_start();
             while let Some(events) = self.locator.next_event(integ)? {
                 let te = events[0].t;
                 let restarts = integ.problem().inner().restarts_at(&events);
@@ -233,7 +235,7 @@ impl Driver {
                 }
                 let step = StepView {
                     piece: k,
-                    t_start: integ.last_step_start(),
+                    t_start: view_start,
                     t: te,
                     y: &self.y,
                     f: None,
@@ -284,14 +286,14 @@ impl Driver {
                     }
                     // At the piece's end the boundary restarts anyway; `Continue` goes on
                     // with the rest of the step.
-                    EventAction::Restart | EventAction::Continue => {}
+                    EventAction::Restart | EventAction::Continue => view_start = te,
                 }
             }
             self.fill_derivative(integ)?;
             let f = self.f();
             let step = StepView {
                 piece: k,
-                t_start: integ.last_step_start(),
+                t_start: view_start,
                 t: integ.t(),
                 y: integ.y(),
                 f,

@@ -39,7 +39,8 @@ pub struct PointView<'a, S> {
 pub struct StepView<'a, S> {
     /// The piece of the schedule.
     pub piece: usize,
-    /// Start of the step.
+    /// Start of the step, or of its rest after an event that let it stand: the views of one
+    /// step partition it.
     pub t_start: f64,
     /// End of the step, or the event that cut it short.
     pub t: f64,
