@@ -453,7 +453,11 @@ Error: largest relative error of net charge, speed and distance at the segment b
         let series: Vec<evsim::plot::Series> = points
             .iter()
             .filter(|(s, _)| in_plot(*s))
-            .map(|(s, p)| (s.name(), p.clone()))
+            .map(|(s, p)| evsim::plot::Series {
+                label: s.name().to_string(),
+                points: p.clone(),
+                failed: Vec::new(),
+            })
             .collect();
         let path = args.out.join(format!("work-precision-{name}.svg"));
         evsim::plot::log_log(
