@@ -581,11 +581,12 @@ pub fn human_summary(scenario: &Scenario, sim: &Simulation) -> String {
         &mut s,
         "events",
         format!(
-            "{} breakpoints, {} zero crossings, {} band entries, {} band exits",
+            "{} breakpoints, {} zero crossings, {} band entries, {} band exits, {} current reversals",
             count(sim, EventKind::Breakpoint),
             count(sim, EventKind::ZeroCrossing),
             count(sim, EventKind::BandEntry),
-            count(sim, EventKind::BandExit)
+            count(sim, EventKind::BandExit),
+            count(sim, EventKind::RegenerationStart) + count(sim, EventKind::RegenerationEnd)
         ),
     );
     let element_events = [
