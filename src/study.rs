@@ -567,15 +567,15 @@ impl Study {
             }
             let _ = writeln!(
                 s,
-                "{:<7} {:>8.1e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>8} {:>9} {:>6} {:>12.3} {:>5}",
+                "{:<7} {:>8.1e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10.2e} {:>10} {:>10} {:>8} {:>9} {:>6} {:>12.3} {:>5}",
                 p.solver.to_string(),
                 p.rtol,
                 p.error,
                 p.error_charge,
                 p.error_speed,
                 p.error_distance,
-                p.error_drawn,
-                p.error_regenerated,
+                book(p.error_drawn),
+                book(p.error_regenerated),
                 p.steps,
                 p.rhs_evals,
                 p.jac_evals,
@@ -819,6 +819,15 @@ pub fn delta_table(scenario: &str, rtol: f64, points: &[DeltaPoint]) -> String {
         );
     }
     s
+}
+
+/// A book's error in the table: "–" where the runs keep no such book (cycles).
+fn book(e: f64) -> String {
+    if e.is_nan() {
+        "–".into()
+    } else {
+        format!("{e:.2e}")
+    }
 }
 
 #[cfg(test)]
