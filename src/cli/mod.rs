@@ -433,28 +433,7 @@ fn study_cmd(a: StudyArgs) -> CliResult {
     let scenario = &loaded.scenario;
     let csv_to_stdout = stdout_csv(a.csv.as_deref(), a.json)?;
     require_available(&a.solvers)?;
-    let options = StudyOptions {
-        solvers: a.solvers.iter().map(|&s| s.into()).collect(),
-        rtol_from: a.rtol_from,
-        rtol_to: a.rtol_to,
-        per_decade: a.per_decade,
-        repeats: a.repeats,
-        min_time: a.min_time,
-        reference_solver: a.reference_solver.map(Into::into),
-        reference_rtol: a.reference_rtol,
-        jacobian: a.jacobian.into(),
-        output_step: a.output_step,
-        max_rows: Some(a.max_rows),
-        atol: a.atol,
-        max_steps: Some(a.max_steps),
-    };
-    options.validate()?;
-    if !options.reference().available() {
-        return Err(Failure::input(format!(
-            "reference solver '{}' is not in this build",
-            options.reference()
-        )));
-    }
+    let options = study_options(&a, a.output_step)?;
     // The reference and one run are held at a time.
     let rows = evsim::sim::estimated_rows(scenario, options.output_step)?;
     evsim::sim::check_rows(2.0 * rows, Some(a.max_rows), || {
@@ -512,20 +491,65 @@ fn study_cmd(a: StudyArgs) -> CliResult {
             study.reference_solver,
             study.reference_rtol
         );
-        let bytes = evsim::plot::render_log_log(
-            format.unwrap_or(evsim::plot::Format::Svg),
-            &title,
-            "median wall time [s]",
-            "error (max relative, charge/speed/distance)",
-            &study.series(),
-        )
-        .map_err(internal)?;
-        out.write_bytes(&bytes)?;
+        out.write_bytes(&study_figure(&study, &title, format)?)?;
     }
+    study_report(&a, &study, &options, csv_to_stdout)
+}
+
+/// The study's options from its flags (`output_step`: the flag's, or a cycle's grid), checked.
+fn study_options(a: &StudyArgs, output_step: f64) -> Result<StudyOptions, Failure> {
+    let options = StudyOptions {
+        solvers: a.solvers.iter().map(|&s| s.into()).collect(),
+        rtol_from: a.rtol_from,
+        rtol_to: a.rtol_to,
+        per_decade: a.per_decade,
+        repeats: a.repeats,
+        min_time: a.min_time,
+        reference_solver: a.reference_solver.map(Into::into),
+        reference_rtol: a.reference_rtol,
+        jacobian: a.jacobian.into(),
+        output_step,
+        max_rows: Some(a.max_rows),
+        atol: a.atol,
+        max_steps: Some(a.max_steps),
+    };
+    options.validate()?;
+    if !options.reference().available() {
+        return Err(Failure::input(format!(
+            "reference solver '{}' is not in this build",
+            options.reference()
+        )));
+    }
+    Ok(options)
+}
+
+/// The work-precision diagram of a study, as SVG unless `format` says PNG.
+fn study_figure(
+    study: &study::Study,
+    title: &str,
+    format: Option<evsim::plot::Format>,
+) -> Result<Vec<u8>, Failure> {
+    evsim::plot::render_log_log(
+        format.unwrap_or(evsim::plot::Format::Svg),
+        title,
+        "median wall time [s]",
+        "error (max relative, charge/speed/distance)",
+        &study.series(),
+    )
+    .map_err(internal)
+}
+
+/// A study's stdout (CSV, JSON or the table) and its exit status (failed points).
+fn study_report(
+    a: &StudyArgs,
+    study: &study::Study,
+    options: &StudyOptions,
+    csv_to_stdout: bool,
+) -> CliResult {
     if csv_to_stdout {
         emit_with(|w| study.write_csv(w).map_err(csv_io))?;
     } else if a.json {
-        emit(&json(&report::StudyJson::new(&study, options.atol))?)?;
+        emit(&json(&report::StudyJson::new(study, options.atol))?)?;
     } else {
         emit(&study.table())?;
     }
@@ -546,28 +570,7 @@ fn cycle_study_cmd(a: StudyArgs, cycle: &str) -> CliResult {
     let vehicle = evsim::cycle::Vehicle::load(&a.vehicle)?;
     let csv_to_stdout = stdout_csv(a.csv.as_deref(), a.json)?;
     require_available(&a.solvers)?;
-    let options = StudyOptions {
-        solvers: a.solvers.iter().map(|&s| s.into()).collect(),
-        rtol_from: a.rtol_from,
-        rtol_to: a.rtol_to,
-        per_decade: a.per_decade,
-        repeats: a.repeats,
-        min_time: a.min_time,
-        reference_solver: a.reference_solver.map(Into::into),
-        reference_rtol: a.reference_rtol,
-        jacobian: a.jacobian.into(),
-        output_step: evsim::cycle::GRID,
-        max_rows: Some(a.max_rows),
-        atol: a.atol,
-        max_steps: Some(a.max_steps),
-    };
-    options.validate()?;
-    if !options.reference().available() {
-        return Err(Failure::input(format!(
-            "reference solver '{}' is not in this build",
-            options.reference()
-        )));
-    }
+    let options = study_options(&a, evsim::cycle::GRID)?;
     let inputs: Vec<PathBuf> = [cycle, a.vehicle.as_str()]
         .into_iter()
         .filter(|s| std::path::Path::new(s).exists())
@@ -587,32 +590,9 @@ fn cycle_study_cmd(a: StudyArgs, cycle: &str) -> CliResult {
             "work-precision on the cycle '{}'\nreference: {} at rtol {:e}",
             study.scenario, study.reference_solver, study.reference_rtol
         );
-        let bytes = evsim::plot::render_log_log(
-            format.unwrap_or(evsim::plot::Format::Svg),
-            &title,
-            "median wall time [s]",
-            "error (max relative, charge/speed/distance)",
-            &study.series(),
-        )
-        .map_err(internal)?;
-        out.write_bytes(&bytes)?;
+        out.write_bytes(&study_figure(&study, &title, format)?)?;
     }
-    if csv_to_stdout {
-        emit_with(|w| study.write_csv(w).map_err(csv_io))?;
-    } else if a.json {
-        emit(&json(&report::StudyJson::new(&study, options.atol))?)?;
-    } else {
-        emit(&study.table())?;
-    }
-    failed_points(
-        "study",
-        "rtol",
-        study
-            .points
-            .iter()
-            .filter_map(|p| p.failure.as_deref().map(|f| (p.solver, p.rtol, f))),
-        study.points.len(),
-    )
+    study_report(&a, &study, &options, csv_to_stdout)
 }
 
 fn delta_cmd(a: DeltaStudyArgs) -> CliResult {
