@@ -480,7 +480,22 @@ fn quadrature_failures_and_bad_options_are_errors() {
     ));
     let mut cv = Cvode::new(p, 0.0, &y0(&p), &cfg).unwrap();
     assert!(cv.reinit(0.0, &[1.0, 0.0]).is_err());
-    assert!(cv.dense(0.0, 0, &mut [0.0; 1]).is_err());
+    // The states and quadratures (4), or the states alone (1); nothing else.
+    for len in [0, 2, 3, 5] {
+        assert!(
+            cv.dense(0.0, 0, &mut vec![0.0; len]).is_err(),
+            "{len} entries"
+        );
+    }
+    while cv.t() < 0.5 {
+        cv.step().unwrap();
+    }
+    let (mut full, mut states) = ([0.0; 4], [0.0; 1]);
+    let t = 0.5 * (cv.last_step_start() + cv.t());
+    cv.dense(t, 0, &mut full).unwrap();
+    cv.dense(t, 0, &mut states).unwrap();
+    assert_eq!(states[0], full[0]);
+    assert_eq!(cv.states(), &cv.y()[..1]);
 }
 
 // ---------------------------------------------------------------------------------------

@@ -455,7 +455,7 @@ impl LimitWatch {
 
 impl Observer<EvModel> for LimitWatch {
     fn step(&mut self, step: &StepView<'_, EvModel>) -> Result<(), SolverError> {
-        self.check(step.system, step.t, step.y)
+        self.check(step.system, step.t, step.y())
     }
     fn events(&mut self, at: &EventView<'_, EvModel>) -> Result<(), SolverError> {
         self.check(at.system, at.t, at.y)

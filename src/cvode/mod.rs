@@ -48,7 +48,7 @@ mod raw;
 mod sensitivity;
 mod stats;
 
-use std::cell::UnsafeCell;
+use std::cell::{Cell, UnsafeCell};
 use std::ffi::c_void;
 use std::os::raw::{c_int, c_long};
 use std::panic::resume_unwind;
@@ -143,8 +143,11 @@ pub struct Cvode<P: OdeSystem> {
     messages: Messages,
     data: DataBox<P>,
     /// The states followed by the quadratures at the current point, when there are
-    /// quadratures ([`Integrator::y`]); empty otherwise.
-    full: Vec<f64>,
+    /// quadratures ([`Integrator::y`]); empty otherwise. Filled on first read after a step
+    /// (`full_stale`): most steps' quadratures are never read, and CVodeGetQuad costs a
+    /// linear combination of the whole history.
+    full: UnsafeCell<Vec<f64>>,
+    full_stale: Cell<bool>,
     /// f(t, y) at the current point once [`Integrator::derivative`] evaluated it.
     f_now: Vec<f64>,
     f_now_valid: bool,
@@ -298,7 +301,8 @@ impl<P: OdeSystem> Cvode<P> {
             ctx,
             messages,
             data,
-            full: if nq > 0 { y0.to_vec() } else { Vec::new() },
+            full: UnsafeCell::new(if nq > 0 { y0.to_vec() } else { Vec::new() }),
+            full_stale: Cell::new(false),
             f_now: vec![0.0; n],
             f_now_valid: false,
             extra_rhs_evals: 0,
@@ -661,32 +665,53 @@ impl<P: OdeSystem> Cvode<P> {
         Ok((tret, outcome))
     }
 
-    /// The quadratures and sensitivities at the time CVODE returned, into `full` and the
-    /// sensitivities' matrix. Before CVODE's first step since the (re)start they are the
-    /// initial values, already there (CVODES' history arrays hold nothing to interpolate yet).
-    fn fetch_quadratures_and_sensitivities(&mut self) {
-        if self.quad.is_none() && self.sens.is_none() {
-            return;
-        }
-        let m = self.mem.as_raw();
+    /// Whether CVODE has stepped since the (re)start. Before its first step the quadratures
+    /// and sensitivities are the initial values, already in place (CVODES' history arrays
+    /// hold nothing to interpolate yet).
+    fn has_stepped(&self) -> bool {
         let mut nst: c_long = 0;
         // SAFETY: valid memory; the getter only reads it.
-        unsafe { sys::CVodeGetNumSteps(m, &mut nst) };
-        if nst == 0 {
-            return;
+        unsafe { sys::CVodeGetNumSteps(self.mem.as_raw(), &mut nst) };
+        nst > 0
+    }
+
+    /// After CVODE returned: the quadratures go stale (read on demand, `full_view`), the
+    /// sensitivities are fetched into their matrix.
+    fn fetch_quadratures_and_sensitivities(&mut self) {
+        if self.quad.is_some() {
+            self.full_stale.set(true);
         }
-        if let Some(quad) = &mut self.quad {
-            let n = self.data.get().n;
-            let mut tret = self.t;
-            // SAFETY: valid memory with quadratures and a live vector of length nq; at least
-            // one step was taken, so the interpolant exists at the time last returned.
-            unsafe { sys::CVodeGetQuad(m, &mut tret, quad.yq.as_raw()) };
-            self.full[..n].copy_from_slice(self.y.as_slice());
-            self.full[n..].copy_from_slice(quad.yq.as_slice());
+        if self.sens.is_some() && self.has_stepped() {
+            if let Some(sens) = &mut self.sens {
+                sens.fetch(&self.mem);
+            }
         }
-        if let Some(sens) = &mut self.sens {
-            sens.fetch(&self.mem);
+    }
+
+    /// The states, then the quadratures at the time CVODE returned (`full`), filled from
+    /// CVODES' interpolant at the first read since it went stale.
+    fn full_view(&self) -> &[f64] {
+        if self.full_stale.get() {
+            self.full_stale.set(false);
+            if let (Some(quad), true) = (&self.quad, self.has_stepped()) {
+                let n = self.data.get().n;
+                // SAFETY: `full` is written only here, while stale, and through `&mut self`.
+                // Every slice handed out of it came from this method after it was last
+                // marked stale, which only `&mut self` methods do, so none is alive now;
+                // `Cvode` is not `Sync`, so no other call runs concurrently.
+                let full = unsafe { &mut *self.full.get() };
+                full[..n].copy_from_slice(self.y.as_slice());
+                // SAFETY: as in `dense`: the scratch vector is private to a call.
+                let scratch = unsafe { &*quad.scratch.get() };
+                // SAFETY: valid memory with quadratures and a scratch vector of length nq;
+                // at least one step was taken, so the interpolant exists at the time last
+                // returned (what CVodeGetQuad interpolates at); no user callback runs.
+                unsafe { sys::CVodeGetQuadDky(self.mem.as_raw(), self.t, 0, scratch.as_raw()) };
+                full[n..].copy_from_slice(scratch.as_slice());
+            }
         }
+        // SAFETY: not written again before the next `&mut self` call (see above).
+        unsafe { &*self.full.get() }
     }
 
     /// Restart at `(t0, y0)` with the sensitivities `s0` (when they are on): CVodeReInit,
@@ -710,7 +735,8 @@ impl<P: OdeSystem> Cvode<P> {
         })?;
         if let Some(quad) = &mut self.quad {
             quad.yq.as_mut_slice().copy_from_slice(&y0[n..]);
-            self.full.copy_from_slice(y0);
+            self.full.get_mut().copy_from_slice(y0);
+            self.full_stale.set(false);
             // SAFETY: valid memory with quadratures; CVODES copies the vector of length nq.
             let flag = unsafe { sys::CVodeQuadReInit(m, quad.yq.as_raw()) };
             self.check("CVodeQuadReInit", flag)?;
@@ -758,7 +784,7 @@ impl<P: OdeSystem> Cvode<P> {
     /// The quadratures at the current point.
     pub fn quadratures(&self) -> &[f64] {
         match &self.quad {
-            Some(_) => &self.full[self.data.get().n..],
+            Some(_) => &self.full_view()[self.data.get().n..],
             None => &[],
         }
     }
@@ -1026,10 +1052,14 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
     /// The states, then the quadratures.
     fn y(&self) -> &[f64] {
         if self.quad.is_some() {
-            &self.full
+            self.full_view()
         } else {
             self.y.as_slice()
         }
+    }
+
+    fn states(&self) -> &[f64] {
+        self.y.as_slice()
     }
 
     /// Restart at `(t0, y0)` (states, then quadratures). Forward sensitivities carry over:
@@ -1127,10 +1157,10 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
         })
     }
 
-    /// The states, then the quadratures.
+    /// The states, then the quadratures (or the states alone, into `dim` entries).
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
         let (n, nq) = (self.data.get().n, self.data.get().nq);
-        if out.len() != n + nq {
+        if out.len() != n + nq && out.len() != n {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
         self.check_dense_time(t, k)?;
@@ -1144,7 +1174,7 @@ impl<P: OdeSystem> Integrator for Cvode<P> {
             return Err(self.out_of_range(t));
         }
         out[..n].copy_from_slice(scratch.as_slice());
-        if let Some(quad) = &self.quad {
+        if let (Some(quad), true) = (&self.quad, out.len() > n) {
             // SAFETY: as for `scratch`.
             let scratch = unsafe { &*quad.scratch.get() };
             // SAFETY: valid memory with quadratures and a scratch vector of length nq; `t`

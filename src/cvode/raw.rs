@@ -111,6 +111,10 @@ impl NVector {
         // SAFETY: N_VNew_Serial allocates a vector of n doubles owned by the returned object.
         let raw = unsafe { sys::N_VNew_Serial(n, ctx.as_raw()) };
         let raw = NonNull::new(raw).ok_or_else(|| allocation_failure("N_VNew_Serial"))?;
+        // The fused operations (one pass over the data for a linear combination, where
+        // SUNDIALS' fallback makes one call per term) go to every clone CVODE makes of it.
+        // SAFETY: a live serial vector; the call only sets entries of its operations table.
+        unsafe { sys::N_VEnableFusedOps_Serial(raw.as_ptr(), 1) };
         Ok(NVector { raw, len })
     }
 

@@ -174,7 +174,7 @@ impl Observer<CycleModel> for Recorder {
         // Step ends count for the miss and the motor speed, not as rows.
         let pt = s
             .system
-            .point(s.t, s.y)
+            .point(s.t, s.y())
             .map_err(|e| SolverError::invalid("cycle model", s.t, e.to_string()))?;
         self.miss_max = self.miss_max.max((pt.v_ref - pt.v).abs());
         self.max_motor_speed = self.max_motor_speed.max(pt.omega_m.abs());

@@ -233,11 +233,13 @@ impl Driver {
                 } else {
                     integ.dense(te, 0, &mut self.y)?;
                 }
+                let n = integ.states().len();
                 let step = StepView {
                     piece: k,
                     t_start: view_start,
                     t: te,
-                    y: &self.y,
+                    states: &self.y[..n],
+                    at_event: Some(&self.y),
                     f: None,
                     system: integ.problem().inner(),
                     sensitivities: integ.sensitivity_output(),
@@ -295,7 +297,8 @@ impl Driver {
                 piece: k,
                 t_start: view_start,
                 t: integ.t(),
-                y: integ.y(),
+                states: integ.states(),
+                at_event: None,
                 f,
                 system: integ.problem().inner(),
                 sensitivities: integ.sensitivity_output(),

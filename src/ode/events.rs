@@ -154,11 +154,12 @@ impl EventLocator {
         t: f64,
         interpolate: bool,
     ) -> Result<(), SolverError> {
+        let n = integ.problem().dim();
         if interpolate {
-            integ.dense(t, 0, &mut self.y)?;
+            // The root functions read the states only.
+            integ.dense(t, 0, &mut self.y[..n])?;
         }
         self.evals += 1;
-        let n = integ.problem().dim();
         integ
             .problem_mut()
             .roots(t, &self.y[..n], &mut self.g)
@@ -228,7 +229,8 @@ impl EventLocator {
                 t0 + span * j as f64 / (checks + 1) as f64
             };
             if at_end {
-                self.y.copy_from_slice(integ.y());
+                let n = integ.states().len();
+                self.y[..n].copy_from_slice(integ.states());
             }
             self.eval_at(integ, s, !at_end)?;
             g_s.clone_from(&self.g);
@@ -266,7 +268,8 @@ impl EventLocator {
                 located.sort_by_key(|e| e.index);
                 // Resume the scan from the event, with the signs found there.
                 if t_first == t_hi {
-                    self.y.copy_from_slice(integ.y());
+                    let n = integ.states().len();
+                    self.y[..n].copy_from_slice(integ.states());
                     self.eval_at(integ, t_first, false)?;
                 } else {
                     self.eval_at(integ, t_first, true)?;

@@ -41,8 +41,13 @@ pub trait Integrator {
     fn problem_mut(&mut self) -> &mut Self::Problem;
     /// Current time.
     fn t(&self) -> f64;
-    /// Current state.
+    /// Current state: the states, then the quadratures.
     fn y(&self) -> &[f64];
+    /// The states alone at the current point (the first [`OdeSystem::dim`] entries of
+    /// [`Integrator::y`]; a backend that keeps its quadratures apart may give them cheaper).
+    fn states(&self) -> &[f64] {
+        &self.y()[..self.problem().dim()]
+    }
     /// Restart at `(t0, y0)`.
     fn reinit(&mut self, t0: f64, y0: &[f64]) -> Result<(), SolverError>;
     /// Never step past `tstop`; land on it exactly.
@@ -54,7 +59,8 @@ pub trait Integrator {
     /// `y_out` receives the solution at the time returned.
     fn advance(&mut self, tout: f64, y_out: &mut [f64]) -> Result<(f64, StepOutcome), SolverError>;
     /// The `k`-th derivative of the interpolant at `t` inside the last step (`k` = 0 for the
-    /// solution, 1 for its derivative).
+    /// solution, 1 for its derivative): the states, then the quadratures, or the states
+    /// alone when `out` has room for only them.
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError>;
     /// `f(t, y)` at the current point ([`Integrator::t`], [`Integrator::y`]).
     fn derivative(&mut self) -> Result<&[f64], SolverError>;

@@ -7,13 +7,19 @@ use super::{SensitivityOutput, SolverError};
 
 /// The integrator's interpolant over its last step.
 pub trait DenseOutput {
-    /// The `k`-th derivative of the interpolant at `t` inside the last step.
+    /// The `k`-th derivative of the interpolant at `t` inside the last step (the states and
+    /// quadratures, or the states alone into an `out` of only their length).
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError>;
+    /// The states, then the quadratures, at the step's end.
+    fn y_end(&self) -> &[f64];
 }
 
 impl<I: super::Integrator + ?Sized> DenseOutput for I {
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
         super::Integrator::dense(self, t, k, out)
+    }
+    fn y_end(&self) -> &[f64] {
+        super::Integrator::y(self)
     }
 }
 
@@ -44,8 +50,12 @@ pub struct StepView<'a, S> {
     pub t_start: f64,
     /// End of the step, or the event that cut it short.
     pub t: f64,
-    /// State at `t`.
-    pub y: &'a [f64],
+    /// The states at `t`, without the quadratures ([`StepView::y`] has both).
+    pub states: &'a [f64],
+    /// The states and quadratures at `t` when the driver has them (an event's point);
+    /// `None`: the integrator's current point, read on demand (CVODES interpolates its
+    /// quadratures for it).
+    pub(crate) at_event: Option<&'a [f64]>,
     /// `f(t, y)` at a full step's end, when an observer asked for derivatives; `None` when
     /// the step was cut short by an event.
     pub f: Option<&'a [f64]>,
@@ -58,6 +68,13 @@ pub struct StepView<'a, S> {
     pub sensitivities: Option<&'a dyn SensitivityOutput>,
     /// Whether an event at `t` cut the step short (the event's own view follows).
     pub cut_by_event: bool,
+}
+
+impl<'a, S> StepView<'a, S> {
+    /// The states, then the quadratures, at `t`.
+    pub fn y(&self) -> &'a [f64] {
+        self.at_event.unwrap_or_else(|| self.dense.y_end())
+    }
 }
 
 /// Root-function crossings located at one time.

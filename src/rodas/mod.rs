@@ -1203,12 +1203,13 @@ impl<P: OdeSystem, S: Storage> Integrator for Rodas<P, S> {
     }
 
     fn dense(&self, t: f64, k: usize, out: &mut [f64]) -> Result<(), SolverError> {
-        let total = self.total();
-        if out.len() != total {
+        // The states and quadratures, or the states alone.
+        let total = out.len();
+        if total != self.total() && total != self.dim() {
             return Err(SolverError::invalid("out", out.len(), "wrong length"));
         }
         if t == self.t && k == 0 {
-            out.copy_from_slice(self.y());
+            out.copy_from_slice(&self.y()[..total]);
             return Ok(());
         }
         if t == self.t && k == 1 && self.f_fresh {

@@ -115,9 +115,9 @@ impl Observer<EvModel> for DenseOutput {
         }
         let mut states = Vec::with_capacity(NODES);
         for j in 0..NODES {
-            let mut y = StateVec::zeros(step.y.len());
+            let mut y = StateVec::zeros(step.y().len());
             if j == NODES - 1 {
-                y.copy_from_slice(step.y);
+                y.copy_from_slice(step.y());
             } else {
                 step.dense.dense(node(t0, t1, j), 0, &mut y)?;
             }

@@ -73,7 +73,7 @@ impl Peaks {
     /// dp11/dt changed sign from + to − in the step: bisect on the interpolant's derivative
     /// for the maximum, and offer the speed there.
     fn locate_top_speed(&mut self, step: &StepView<'_, EvModel>) -> Result<(), SolverError> {
-        let mut d = StateVec::zeros(step.y.len());
+        let mut d = StateVec::zeros(step.states.len());
         let (mut a, mut b) = (step.t_start, step.t);
         step.dense.dense(a, 1, &mut d)?;
         if d[MOMENTUM] <= 0.0 {
@@ -111,11 +111,11 @@ impl Observer<EvModel> for Peaks {
         };
         // dΔ/dt is the battery's current; with a current limit the armature's differs.
         let i = if step.system.limits_current() {
-            step.system.speed_and_current(step.t, step.y).1
+            step.system.speed_and_current(step.t, step.states).1
         } else {
             f[NET_CHARGE]
         };
-        let (v, accel) = (step.system.speed(step.y), f[MOMENTUM]);
+        let (v, accel) = (step.system.speed(step.states), f[MOMENTUM]);
         self.offer(step.t, v, i);
         // A speed maximum inside the step: step ends alone would miss the top by O(h²). The
         // sign of dp/dt at the step ends comes from the model itself; only when it turns

@@ -247,7 +247,7 @@ impl Observer<EvModel> for SensitivityRecorder {
                 continue; // before the run's start
             }
             if g == step.t {
-                self.y.copy_from_slice(step.y);
+                self.y.copy_from_slice(step.y());
             } else {
                 step.dense.dense(g, 0, &mut self.y)?;
             }

@@ -2,7 +2,7 @@
 //! sides of every segment boundary, at every located event and where a failed run stopped.
 
 use crate::model::{EvModel, StateVec};
-use crate::ode::{EventView, Observer, PointView, SolverError, StepView};
+use crate::ode::{EventView, Observer, OdeSystem, PointView, SolverError, StepView};
 use crate::sim::{Sample, SampleKind};
 
 /// The regular output grid `t0 + k·dt`, computed by multiplication so every run of a
@@ -75,7 +75,7 @@ impl Trajectory {
         step: &StepView<'_, EvModel>,
         avoid: [f64; 3],
     ) -> Result<(), SolverError> {
-        let mut buf = StateVec::zeros(step.y.len());
+        let mut buf = StateVec::zeros(step.system.total_dim());
         loop {
             let g = self.grid.time();
             if g > step.t {
@@ -86,7 +86,7 @@ impl Trajectory {
                 continue;
             }
             if g == step.t {
-                buf.copy_from_slice(step.y);
+                buf.copy_from_slice(step.y());
             } else {
                 step.dense.dense(g, 0, &mut buf)?;
             }
