@@ -201,7 +201,7 @@ mod with_sweep {
             .map(usize::from)
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
 
-        let (mut checkpoint, done) =
+        let (checkpoint, done) =
             Checkpoint::open(&checkpoint_path(out), &plan, shard).map_err(failure)?;
         let resumed = done.len() as u64;
         if resumed > 0 {

@@ -6,25 +6,57 @@
 //! sweep is refused, never mixed in. The second is the CSV header. A line cut short by the
 //! stop is dropped (its run is done again).
 
+use std::cell::RefCell;
 use std::fs::{File, OpenOptions};
 use std::io::{Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
+use std::sync::{Mutex, PoisonError};
 use std::time::{Duration, Instant};
 
-use super::table::{RunRow, csv_header, csv_record, parse_record};
+use super::table::{RunRow, csv_header, parse_record, write_record};
 use super::{Plan, Shard, SweepError};
 
 /// How often appended lines are forced to disk (a killed process loses nothing written
 /// before; this bounds what a machine crash loses).
 const SYNC_EVERY: Duration = Duration::from_secs(2);
 
-/// An open checkpoint.
+/// An open checkpoint. Any thread may append to it: each line is formatted on the
+/// appending thread and written whole under a lock.
 #[derive(Debug)]
 pub struct Checkpoint {
     path: PathBuf,
+    file: Mutex<Appending>,
+}
+
+/// The file and when it was last forced to disk.
+#[derive(Debug)]
+struct Appending {
     file: File,
-    line: Vec<u8>,
     last_sync: Instant,
+}
+
+thread_local! {
+    /// Each thread's CSV writer for checkpoint lines, kept so that a line costs no
+    /// allocation.
+    static LINE: RefCell<csv::Writer<Line>> = RefCell::new(
+        csv::WriterBuilder::new()
+            .terminator(csv::Terminator::Any(b'\n'))
+            .from_writer(Line::default()),
+    );
+}
+
+/// The bytes of one line, to be taken from under the CSV writer that fills them.
+#[derive(Debug, Default)]
+struct Line(RefCell<Vec<u8>>);
+
+impl Write for Line {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        self.0.get_mut().extend_from_slice(buf);
+        Ok(buf.len())
+    }
+    fn flush(&mut self) -> std::io::Result<()> {
+        Ok(())
+    }
 }
 
 fn identity(plan: &Plan, shard: Shard) -> String {
@@ -131,33 +163,40 @@ impl Checkpoint {
         Ok((
             Checkpoint {
                 path: path.into(),
-                file,
-                line: Vec::new(),
-                last_sync: Instant::now(),
+                file: Mutex::new(Appending {
+                    file,
+                    last_sync: Instant::now(),
+                }),
             },
             rows,
         ))
     }
 
-    /// Append a finished run: one line, written at once.
-    pub fn append(&mut self, row: &RunRow) -> Result<(), SweepError> {
-        self.line.clear();
-        self.line.extend_from_slice(&csv_line(&csv_record(row)));
-        self.file
-            .write_all(&self.line)
-            .map_err(|e| SweepError::io(&self.path, e))?;
-        if self.last_sync.elapsed() >= SYNC_EVERY {
-            self.file
-                .sync_data()
-                .map_err(|e| SweepError::io(&self.path, e))?;
-            self.last_sync = Instant::now();
-        }
-        Ok(())
+    /// Append a finished run: one line, written at once (one `write` call, so that another
+    /// thread's line never lands inside it and a kill tears at most the last line).
+    pub fn append(&self, row: &RunRow) -> Result<(), SweepError> {
+        LINE.with_borrow_mut(|line| {
+            let io = |e| SweepError::io(&self.path, e);
+            line.get_ref().0.borrow_mut().clear();
+            write_record(line, row)
+                .and_then(|()| Ok(line.flush()?))
+                .map_err(|e| io(e.into()))?;
+            let bytes = &mut *line.get_ref().0.borrow_mut();
+            let mut out = self.file.lock().unwrap_or_else(PoisonError::into_inner);
+            let written = out.file.write_all(bytes);
+            bytes.clear();
+            written.map_err(io)?;
+            if out.last_sync.elapsed() >= SYNC_EVERY {
+                out.file.sync_data().map_err(io)?;
+                out.last_sync = Instant::now();
+            }
+            Ok(())
+        })
     }
 
     /// The sweep is written: the checkpoint goes.
     pub fn remove(self) -> Result<(), SweepError> {
-        drop(self.file);
+        drop(self.file.into_inner());
         std::fs::remove_file(&self.path).map_err(|e| SweepError::io(&self.path, e))
     }
 

@@ -34,7 +34,7 @@
 //! bit but for the wall time.
 //!
 //! - [`Plan`]: the validated spec and its expansion (`spec.rs`; axes in `axis.rs`);
-//! - [`execute`]: the runs of a shard on a thread pool, each finished row handed over at once
+//! - [`execute`]: the runs of a shard on a thread pool, each finished row handed over at once, on its worker
 //!   (`run.rs`), and [`Checkpoint`], the side file that makes a sweep resumable
 //!   (`checkpoint.rs`);
 //! - [`Table`]: the results (`table.rs`), written as Parquet with units in the field
@@ -58,7 +58,7 @@ pub use run::{SUMMARY_OUTPUT_STEP, execute, run_one};
 pub use spec::{Axis, AxisTarget, Combine, MAX_RUNS, Plan};
 pub use table::{
     ColumnKind, EVENT_COUNTS, InputColumn, InputValue, OUTPUTS, RunOutputs, RunRow, STATS, Table,
-    TableMeta, WALL_TIME, csv_header, csv_record, parse_record,
+    TableMeta, WALL_TIME, csv_header, csv_record, parse_record, write_record,
 };
 
 use crate::error::Error;

@@ -1,9 +1,11 @@
 //! Running a sweep: each run on its own, on a rayon pool, every finished row handed to the
-//! caller at once (to checkpoint it) and the table kept in run-id order.
+//! caller at once, on its worker (to checkpoint it), and the table kept in run-id order.
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
-use std::sync::mpsc;
-use std::time::Instant;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{self, RecvTimeoutError};
+use std::sync::{Mutex, PoisonError};
+use std::time::{Duration, Instant};
 
 use crate::report::Summary;
 use crate::sim::{SimError, simulate};
@@ -68,18 +70,25 @@ pub fn run_one(plan: &Plan, id: u64) -> RunRow {
     }
 }
 
+/// How often the calling thread reports progress while the runs go on.
+const PROGRESS_EVERY: Duration = Duration::from_millis(100);
+
 /// Run the shard's runs that `done` does not already hold, on `threads` threads.
 ///
-/// `finished` gets each row as soon as it is computed (in completion order), from the
-/// calling thread: the place to checkpoint it. `progress` gets (rows so far, rows of the
-/// shard) after each. Returns every row of the shard, `done`'s included, in run-id order.
-/// An error from `finished` stops the sweep after the runs in flight.
+/// `finished` gets each row as soon as it is computed, on the worker thread that computed
+/// it (in completion order): the place to checkpoint it. It runs on the workers so that
+/// the sweep has no serial per-row work: a calling thread that took every row would need a
+/// core of its own, and on a machine with as many cores as threads it takes that core from
+/// the runs. `progress` gets (rows so far, rows of the shard) from the calling thread, every
+/// [`PROGRESS_EVERY`] and once at the end. Returns every row of the shard, `done`'s
+/// included, in run-id order. An error from `finished` stops the sweep after the runs in
+/// flight.
 pub fn execute(
     plan: &Plan,
     shard: Shard,
     threads: usize,
     done: Vec<RunRow>,
-    mut finished: impl FnMut(&RunRow) -> Result<(), SweepError>,
+    finished: impl Fn(&RunRow) -> Result<(), SweepError> + Sync,
     mut progress: impl FnMut(u64, u64),
 ) -> Result<Vec<RunRow>, SweepError> {
     let total = plan.total_runs();
@@ -95,7 +104,6 @@ pub fn execute(
         .collect();
     let shard_total = have.len() as u64;
     let mut rows = done;
-    rows.reserve(pending.len());
     progress(rows.len() as u64, shard_total);
 
     let pool = rayon::ThreadPoolBuilder::new()
@@ -103,36 +111,50 @@ pub fn execute(
         .thread_name(|i| format!("evsim-sweep-{i}"))
         .build()
         .map_err(|e| SweepError::Table(format!("cannot start {threads} threads: {e}")))?;
-    let stop = std::sync::atomic::AtomicBool::new(false);
-    let (tx, rx) = mpsc::channel::<RunRow>();
-    let mut failure = None;
-    std::thread::scope(|scope| {
-        let (pending, stop) = (&pending, &stop);
-        scope.spawn(move || {
+    let stop = AtomicBool::new(false);
+    let failure = Mutex::new(None);
+    let count = AtomicU64::new(rows.len() as u64);
+    // Nothing is sent: the pool's end hangs up when the runs are over.
+    let (over, runs_over) = mpsc::channel::<()>();
+    let computed = std::thread::scope(|scope| {
+        let (pending, stop, failure, count, finished) =
+            (&pending, &stop, &failure, &count, &finished);
+        let runs = scope.spawn(move || {
+            let _over = over;
             pool.install(|| {
                 use rayon::prelude::*;
-                pending.par_iter().for_each_with(tx, |tx, &id| {
-                    if !stop.load(std::sync::atomic::Ordering::Relaxed) {
-                        // The receiver only goes away once the sweep is over.
-                        let _ = tx.send(run_one(plan, id));
-                    }
-                });
-            });
+                pending
+                    .par_iter()
+                    .filter_map(|&id| {
+                        if stop.load(Ordering::Relaxed) {
+                            return None;
+                        }
+                        let row = run_one(plan, id);
+                        if let Err(e) = finished(&row) {
+                            stop.store(true, Ordering::Relaxed);
+                            failure
+                                .lock()
+                                .unwrap_or_else(PoisonError::into_inner)
+                                .get_or_insert(e);
+                            return None;
+                        }
+                        count.fetch_add(1, Ordering::Relaxed);
+                        Some(row)
+                    })
+                    .collect::<Vec<RunRow>>()
+            })
         });
-        for row in rx {
-            if failure.is_none() {
-                if let Err(e) = finished(&row) {
-                    stop.store(true, std::sync::atomic::Ordering::Relaxed);
-                    failure = Some(e);
-                }
-                rows.push(row);
-                progress(rows.len() as u64, shard_total);
-            }
+        while let Err(RecvTimeoutError::Timeout) = runs_over.recv_timeout(PROGRESS_EVERY) {
+            progress(count.load(Ordering::Relaxed), shard_total);
         }
+        runs.join()
+            .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
     });
-    if let Some(e) = failure {
+    if let Some(e) = failure.into_inner().unwrap_or_else(PoisonError::into_inner) {
         return Err(e);
     }
+    rows.extend(computed);
+    progress(rows.len() as u64, shard_total);
     rows.sort_by_key(|r| r.run);
     rows.dedup_by_key(|r| r.run);
     Ok(rows)

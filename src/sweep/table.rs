@@ -221,7 +221,7 @@ impl Table {
         let mut w = csv::Writer::from_writer(out);
         w.write_record(csv_header(&self.inputs))?;
         for row in &self.rows {
-            w.write_record(csv_record(row))?;
+            write_record(&mut w, row)?;
         }
         w.flush()?;
         Ok(())
@@ -274,6 +274,48 @@ pub fn csv_record(row: &RunRow) -> Vec<String> {
     r.extend(row.stats.iter().map(ToString::to_string));
     r.push(row.wall_time.to_string());
     r
+}
+
+/// Write a row as one CSV record: the fields of [`csv_record`], the same bytes, without a
+/// `String` per field (the checkpoint writes one such record per run).
+pub fn write_record<W: Write>(w: &mut csv::Writer<W>, row: &RunRow) -> csv::Result<()> {
+    use std::fmt::Write as _;
+    let mut text = String::with_capacity(32);
+    let mut field = |w: &mut csv::Writer<W>, value: &dyn std::fmt::Display| {
+        text.clear();
+        // Writing to a String cannot fail.
+        let _ = write!(text, "{value}");
+        w.write_field(&text)
+    };
+    field(w, &row.run)?;
+    for x in &row.inputs {
+        field(w, x)?;
+    }
+    w.write_field(row.status())?;
+    match row.error.as_deref() {
+        Some(e) if e.contains(['\n', '\r']) => w.write_field(e.replace(['\n', '\r'], " "))?,
+        e => w.write_field(e.unwrap_or(""))?,
+    }
+    match &row.outputs {
+        Some(o) => {
+            for v in &o.values {
+                field(w, v)?;
+            }
+            for v in &o.events {
+                field(w, v)?;
+            }
+        }
+        None => {
+            for _ in 0..OUTPUTS.len() + EVENT_COUNTS.len() {
+                w.write_field("")?;
+            }
+        }
+    }
+    for v in &row.stats {
+        field(w, v)?;
+    }
+    field(w, &row.wall_time)?;
+    w.write_record(None::<&[u8]>)
 }
 
 /// Read a row back from its CSV fields.
@@ -421,6 +463,54 @@ mod tests {
             assert!(back.same_results(&row), "{row:?}\n{back:?}");
             assert_eq!(back.wall_time.to_bits(), row.wall_time.to_bits());
         }
+    }
+
+    #[test]
+    fn write_record_writes_the_bytes_of_csv_record() {
+        let mut values = [0.1 + 0.2; OUTPUTS.len()];
+        values[1] = -0.0;
+        values[2] = 5e-324;
+        values[3] = f64::NAN;
+        let rows = [
+            RunRow {
+                run: 12,
+                inputs: vec![
+                    InputValue::Float(1e-4),
+                    InputValue::Integer(-7),
+                    InputValue::Text("a, \"b\"\nc".into()),
+                ],
+                error: None,
+                outputs: Some(RunOutputs {
+                    values,
+                    events: [0, 9],
+                }),
+                stats: [10, 20, 30, 0, 1],
+                wall_time: 2.5e-4,
+            },
+            RunRow {
+                run: 13,
+                inputs: vec![
+                    InputValue::Float(f64::INFINITY),
+                    InputValue::Integer(0),
+                    InputValue::Text(String::new()),
+                ],
+                error: Some("step size too small,\r\nat t = \"3\"".into()),
+                outputs: None,
+                stats: [0; 5],
+                wall_time: 0.0,
+            },
+        ];
+        let mut fast = csv::Writer::from_writer(Vec::new());
+        let mut plain = csv::Writer::from_writer(Vec::new());
+        for row in &rows {
+            write_record(&mut fast, row).unwrap();
+            plain.write_record(csv_record(row)).unwrap();
+        }
+        let (fast, plain) = (fast.into_inner().unwrap(), plain.into_inner().unwrap());
+        assert_eq!(
+            String::from_utf8(fast).unwrap(),
+            String::from_utf8(plain).unwrap()
+        );
     }
 
     #[test]
