@@ -35,8 +35,8 @@ mod with_the_feature {
     use evsim::scenario::Scenario;
     use evsim::sim::{SimOptions, SolverKind, simulate};
     use evsim::sweep::{
-        InputValue, OUTPUTS, Plan, RunRow, STATS, Shard, Table, TableMeta, execute, merge,
-        read_parquet, write_parquet,
+        Checkpoint, InputValue, OUTPUTS, Plan, RunRow, STATS, Shard, Table, TableMeta, execute,
+        merge, read_parquet, write_parquet,
     };
 
     fn evsim(args: &[&str]) -> Output {
@@ -376,6 +376,69 @@ mod with_the_feature {
         ]);
         assert!(o.status.success(), "{}", stderr(&o));
         assert!(read_parquet(&whole).unwrap().same_results(&resumed));
+    }
+
+    /// The workers append to the checkpoint side by side: read back, it holds every row
+    /// whole and bit for bit (wall time too), and a sweep resumed from it runs nothing again.
+    #[test]
+    fn rows_checkpointed_by_two_workers_read_back_bit_for_bit() {
+        let dir = tempfile::tempdir().unwrap();
+        let plan = plan(&mixed_spec());
+        let path = dir.path().join("r.parquet.checkpoint");
+        let (checkpoint, none) = Checkpoint::open(&path, &plan, Shard::ALL).unwrap();
+        assert!(none.is_empty());
+        let rows = execute(
+            &plan,
+            Shard::ALL,
+            2,
+            Vec::new(),
+            |row| checkpoint.append(row),
+            |_, _| {},
+        )
+        .unwrap();
+        drop(checkpoint);
+        let (_, mut back) = Checkpoint::open(&path, &plan, Shard::ALL).unwrap();
+        back.sort_by_key(|r| r.run);
+        assert_eq!(back.len(), rows.len());
+        for (b, r) in back.iter().zip(&rows) {
+            assert!(b.same_results(r), "{b:?}\n{r:?}");
+            assert_eq!(b.wall_time.to_bits(), r.wall_time.to_bits());
+        }
+        let again = execute(
+            &plan,
+            Shard::ALL,
+            2,
+            back,
+            |row| panic!("run {} done again", row.run),
+            |_, _| {},
+        )
+        .unwrap();
+        assert!(again.iter().zip(&rows).all(|(a, r)| a.same_results(r)));
+        assert_eq!(again.len(), rows.len());
+    }
+
+    /// A checkpoint that cannot be written stops the sweep with that error, not a table.
+    #[test]
+    fn an_error_from_finished_stops_the_sweep() {
+        let plan = plan(&mixed_spec());
+        let calls = std::sync::atomic::AtomicUsize::new(0);
+        let result = execute(
+            &plan,
+            Shard::ALL,
+            2,
+            Vec::new(),
+            |_| {
+                if calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed) == 3 {
+                    Err(evsim::sweep::SweepError::Table("disk full".into()))
+                } else {
+                    Ok(())
+                }
+            },
+            |_, _| {},
+        );
+        assert_eq!(result.unwrap_err().to_string(), "disk full");
+        // The runs in flight finish; none starts after the error.
+        assert!(calls.into_inner() < plan.total_runs() as usize);
     }
 
     #[test]

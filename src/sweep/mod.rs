@@ -34,8 +34,8 @@
 //! bit but for the wall time.
 //!
 //! - [`Plan`]: the validated spec and its expansion (`spec.rs`; axes in `axis.rs`);
-//! - [`execute`]: the runs of a shard on a thread pool, each finished row handed over at once, on its worker
-//!   (`run.rs`), and [`Checkpoint`], the side file that makes a sweep resumable
+//! - [`execute`]: the runs of a shard on a thread pool, each finished row handed over at once
+//!   on its worker (`run.rs`), and [`Checkpoint`], the side file that makes a sweep resumable
 //!   (`checkpoint.rs`);
 //! - [`Table`]: the results (`table.rs`), written as Parquet with units in the field
 //!   metadata ([`write_parquet`], `parquet.rs`) or CSV, and [`merge`] for shards (`merge.rs`).
