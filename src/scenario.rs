@@ -359,6 +359,24 @@ impl Scenario {
             path: origin.into(),
             message: describe_toml_error(&e, text),
         })?;
+        Scenario::from_form(file, default_name)
+    }
+
+    /// A scenario from its TOML form already parsed into a table (named "custom" if it names
+    /// none): what [`Scenario::from_toml_str`] makes of the table's text, without writing and
+    /// lexing the text. A sweep builds each run's scenario this way.
+    pub(crate) fn from_toml_table(table: toml::Table) -> Result<Self> {
+        let file: ScenarioFile =
+            table
+                .try_into()
+                .map_err(|e: toml::de::Error| Error::ScenarioFile {
+                    path: "<scenario>".into(),
+                    message: e.message().to_string(),
+                })?;
+        Scenario::from_form(file, "custom")
+    }
+
+    fn from_form(file: ScenarioFile, default_name: &str) -> Result<Self> {
         let profile = match file.profile {
             None => StickProfile::seed(),
             Some(table) => {

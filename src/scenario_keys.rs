@@ -236,6 +236,15 @@ impl ScenarioForm {
         &self,
         assignments: impl IntoIterator<Item = (&'a str, &'a toml::Value)>,
     ) -> Result<Scenario> {
+        let (table, set) = self.assigned(assignments)?;
+        Scenario::from_toml_table(table).map_err(|e| explain(e, &set))
+    }
+
+    /// The form's table with every `(key, value)` set, and the keys set.
+    fn assigned<'a>(
+        &self,
+        assignments: impl IntoIterator<Item = (&'a str, &'a toml::Value)>,
+    ) -> Result<(toml::Table, Vec<&'static str>)> {
         let mut table = self.table.clone();
         let mut set: Vec<&str> = Vec::new();
         for (key, value) in assignments {
@@ -262,11 +271,7 @@ impl ScenarioForm {
             }
             set.push(name);
         }
-        let text = toml::to_string(&table).map_err(|e| Error::ScenarioFile {
-            path: "<scenario>".into(),
-            message: e.to_string(),
-        })?;
-        Scenario::from_toml_str(&text).map_err(|e| explain(e, &set))
+        Ok((table, set))
     }
 }
 
@@ -385,6 +390,42 @@ pub fn changed_keys(base: &Scenario, changed: &Scenario) -> Vec<String> {
 mod tests {
     use super::*;
     use crate::model::{BatteryVoltage, Params};
+
+    /// A sweep builds each run from the form's table; a file is parsed from text. The two
+    /// must make the same scenario, bit for bit, for every kind of key.
+    #[test]
+    fn a_table_makes_the_scenario_its_text_makes() {
+        use toml::Value as V;
+        let cases: Vec<Vec<(&str, V)>> = vec![
+            vec![],
+            vec![
+                ("parameters.mass", V::Float(187.123_456_789_012_35)),
+                ("parameters.capacity_ah", V::Integer(130)),
+                ("parameters.brake_torque", V::Float(1.0 / 3.0)),
+                ("parameters.delta", V::Float(3.2e-4)),
+            ],
+            vec![
+                ("cycles", V::Integer(3)),
+                ("cutoff", V::String("non-positive".into())),
+            ],
+            vec![
+                ("name", V::String("a \"quoted\" name".into())),
+                ("t_end", V::Float(9.75)),
+            ],
+        ];
+        for base in [Scenario::seed(), Scenario::full_stop()] {
+            let form = ScenarioForm::new(&base).unwrap();
+            for case in &cases {
+                let (table, _) = form.assigned(case.iter().map(|(k, v)| (*k, v))).unwrap();
+                let text = toml::to_string(&table).unwrap();
+                let from_text = Scenario::from_toml_str(&text).unwrap();
+                let from_table = Scenario::from_toml_table(table).unwrap();
+                assert_eq!(from_table, from_text, "{case:?}");
+                let with = form.with(case.iter().map(|(k, v)| (*k, v))).unwrap();
+                assert_eq!(with, from_text, "{case:?}");
+            }
+        }
+    }
 
     #[test]
     fn changed_keys_name_what_was_set() {
