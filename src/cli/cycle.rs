@@ -37,11 +37,7 @@ pub fn cycle_cmd(a: CycleArgs) -> CliResult {
     let options = sim_options(&a.solver)?;
     let trace = Trace::load(&a.cycle)?;
     let vehicle = Vehicle::load(&a.vehicle)?;
-    let inputs: Vec<PathBuf> = [a.cycle.as_str(), a.vehicle.as_str()]
-        .into_iter()
-        .filter(|s| std::path::Path::new(s).exists())
-        .map(PathBuf::from)
-        .collect();
+    let inputs = super::existing_files(&[a.cycle.as_str(), a.vehicle.as_str()]);
     let outs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &inputs,

@@ -141,6 +141,15 @@ pub(crate) fn sim_options(a: &SolverArgs) -> Result<SimOptions, Failure> {
     Ok(options)
 }
 
+/// The arguments that name existing files (a cycle or vehicle may also be a built-in name):
+/// the inputs no output may overwrite.
+pub(crate) fn existing_files(args: &[&str]) -> Vec<PathBuf> {
+    args.iter()
+        .filter(|s| Path::new(s).exists())
+        .map(PathBuf::from)
+        .collect()
+}
+
 /// Check the optional output files of a command: each writable, none the same file as a
 /// scenario or as another output.
 pub(crate) fn prepare_outputs(
@@ -571,11 +580,7 @@ fn cycle_study_cmd(a: StudyArgs, cycle: &str) -> CliResult {
     let csv_to_stdout = stdout_csv(a.csv.as_deref(), a.json)?;
     require_available(&a.solvers)?;
     let options = study_options(&a, evsim::cycle::GRID)?;
-    let inputs: Vec<PathBuf> = [cycle, a.vehicle.as_str()]
-        .into_iter()
-        .filter(|s| std::path::Path::new(s).exists())
-        .map(PathBuf::from)
-        .collect();
+    let inputs = existing_files(&[cycle, a.vehicle.as_str()]);
     let outputs = prepare_outputs(
         &[("--csv", a.csv.as_deref()), ("--plot", a.plot.as_deref())],
         &inputs,

@@ -170,7 +170,8 @@ pub struct Cvode<P: OdeSystem> {
 
 /// The quadratures' vectors.
 struct Quadratures {
-    /// The quadratures at the current point (`CVodeGetQuad`'s output).
+    /// The quadratures' values at the (re)start, handed to CVodeQuadInit and CVodeQuadReInit
+    /// (the current ones are read on demand: `Cvode::full_view`).
     yq: NVector,
     /// Output vector of `CVodeGetQuadDky`, written through `&self` (see `dense`).
     scratch: UnsafeCell<NVector>,
@@ -681,10 +682,10 @@ impl<P: OdeSystem> Cvode<P> {
         if self.quad.is_some() {
             self.full_stale.set(true);
         }
-        if self.sens.is_some() && self.has_stepped() {
-            if let Some(sens) = &mut self.sens {
-                sens.fetch(&self.mem);
-            }
+        if self.has_stepped()
+            && let Some(sens) = &mut self.sens
+        {
+            sens.fetch(&self.mem);
         }
     }
 

@@ -390,9 +390,8 @@ pub struct Integration {
 ///
 /// RK45 and Rodas integrate the system's quadratures natively (their error control as the
 /// configuration says), on fixed-size storage where [`crate::storage::fixed_size_for`] has a
-/// size for the system, on the heap otherwise. CVODE has no native quadratures yet: it
-/// integrates them as states ([`Counted::with_quadratures_as_states`]), under its error
-/// test like the states.
+/// size for the system, on the heap otherwise. CVODE integrates them natively too, through
+/// CVODES (CVodeQuadInit), outside its Newton system.
 pub fn integrate<S: HybridSystem>(
     config: &BackendConfig,
     system: S,
